@@ -1,0 +1,131 @@
+"""Exact return distributions on the car, and one step of per-state CVaR policy improvement with them.
+
+The car's dynamics are deterministic (``envs/car.py``); its only randomness is the fine, 25·B_t with
+B_t ~ Bernoulli(0.2) i.i.d., charged at every step taken with v_t > 1. So a deterministic policy's discounted
+return from a state is a constant plus a weighted sum of independent Bernoullis,
+
+    G = Σ_t γ^t (−10) + γ^(T−1)·370·1{goal reached} − Σ_{t fined} 25 γ^t B_t,
+
+whose distribution is finite and computed here exactly (the weighted sums are enumerated, atoms merged to
+1e-9). CVaR_α is Acerbi's formula (paper eq. 5) on that distribution, so nothing is sampled.
+
+``improvement(policy)`` runs along the policy's own trajectory and, at every state s_t, compares the exact
+CVaR_α of Z^π(s_t, a) = "take a, then follow π" over a grid of actions: the greedy step RAAC's actor takes at
+every state when its critic is exact (paper eq. 3.2 with the true Z instead of Z_w). It answers whether a policy
+is a fixed point of per-state CVaR improvement, e.g.
+
+    python -m tinyoraac.car_exact            # full throttle and the speed-saturating policy, γ = 0.99
+
+prints that under full throttle coasting (a = 0) at v = 0.9 and v = 1.0 beats accelerating by about 8 in
+discounted CVaR_0.1, so full throttle is *not* a fixed point of exact per-state improvement, while the
+saturating policy is one.
+"""
+from __future__ import annotations
+
+import argparse
+from typing import Callable
+
+import numpy as np
+
+from .envs.car import FINE, FINE_PROB, GOAL, GOAL_REWARD, MAX_STEPS, SPEED_LIMIT, STEP_REWARD, dynamics
+from .utils import TinyOraacError
+
+Policy = Callable[[float, float], float]   # (x, v) -> a
+
+
+def full_throttle(x: float, v: float) -> float:
+    """a ≡ 1: the risk-neutral optimum (Table 2's D4PG: 24 / 13 steps)."""
+    return 1.0
+
+
+def saturate(x: float, v: float) -> float:
+    """Accelerate to v = 1 and hold it: the CVaR-optimal policy the paper's RAAC learns."""
+    return float(np.clip((SPEED_LIMIT - v) / 0.1, -1.0, 1.0))
+
+
+def path(policy: Policy, x: float = 0.0, v: float = 0.0, first=None, gamma: float = 0.99, t0: int = 0):
+    """Follow ``policy`` from (x, v) at time t0 (``first``: the first action instead of the policy's).
+
+    Returns ``(base, weights, T)``: the discounted return without fines, the discount weights γ^t of the fined
+    steps (relative to t0), and the number of steps T (the episode ends at the goal or at MAX_STEPS)."""
+    base, weights, a = 0.0, [], policy(x, v) if first is None else first
+    for k in range(MAX_STEPS - t0):
+        g = gamma ** k
+        if v > SPEED_LIMIT:
+            weights.append(g)
+        x, v = dynamics(x, v, a)
+        base += g * STEP_REWARD
+        if x >= GOAL:
+            return base + g * GOAL_REWARD, np.array(weights), k + 1
+        a = policy(x, v)
+    return base, np.array(weights), MAX_STEPS - t0
+
+
+def distribution(base: float, weights) -> tuple[np.ndarray, np.ndarray]:
+    """Atoms and probabilities of base − FINE·Σ_i w_i B_i, B_i ~ Bernoulli(FINE_PROB) i.i.d. (sorted)."""
+    weights = np.asarray(weights, np.float64)
+    if weights.size > 24:
+        raise TinyOraacError(f"{weights.size} fined steps: exact enumeration would need 2^{weights.size} "
+                             f"atoms; this tool is for policies that reach the goal in a few dozen steps")
+    atoms = {0.0: 1.0}
+    for w in weights:                            # convolve with one Bernoulli fine at a time
+        nxt = {}
+        for val, p in atoms.items():
+            for fined, q in ((0.0, 1.0 - FINE_PROB), (FINE * w, FINE_PROB)):
+                key = round(val - fined, 9)
+                nxt[key] = nxt.get(key, 0.0) + p * q
+        atoms = nxt
+    vals = np.array(sorted(atoms), np.float64)
+    return base + vals, np.array([atoms[k] for k in sorted(atoms)], np.float64)
+
+
+def cvar(values, probs, alpha: float = 0.1) -> float:
+    """Acerbi's CVaR_α = (1/α) ∫_0^α F⁻¹(u) du of a finite distribution (values sorted ascending)."""
+    cum = np.concatenate([[0.0], np.cumsum(probs)])                 # (n+1,) F at the atoms' left edges
+    w = np.clip(np.minimum(cum[1:], alpha) - cum[:-1], 0.0, None)   # (n,) mass of each atom inside [0, α]
+    return float(np.dot(w, values) / alpha)
+
+
+def stats(policy: Policy, x=0.0, v=0.0, first=None, gamma=0.99, alpha=0.1, t0=0) -> dict:
+    """Exact mean and CVaR_α of the return of (first, then policy) from (x, v), plus T and the fined steps."""
+    base, weights, T = path(policy, x, v, first, gamma, t0)
+    vals, probs = distribution(base, weights)
+    return {"mean": float(np.dot(vals, probs)), "cvar": cvar(vals, probs, alpha), "T": T,
+            "fined": int(weights.size)}
+
+
+def improvement(policy: Policy, actions=np.linspace(-1, 1, 21), gamma: float = 0.99, alpha: float = 0.1):
+    """Per-state greedy CVaR_α step along the policy's trajectory from rest: one row per visited state."""
+    rows, x, v = [], 0.0, 0.0
+    for t in range(MAX_STEPS):
+        a_pi = policy(x, v)
+        here = stats(policy, x, v, None, gamma, alpha, t)["cvar"]
+        cv = np.array([stats(policy, x, v, float(a), gamma, alpha, t)["cvar"] for a in actions])   # (n_a,)
+        rows.append({"t": t, "x": x, "v": v, "a": a_pi, "cvar": here, "best_a": float(actions[cv.argmax()]),
+                     "best_cvar": float(cv.max()), "gain": float(cv.max() - here)})
+        x, v = dynamics(x, v, a_pi)
+        if x >= GOAL:
+            break
+    return rows
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m tinyoraac.car_exact", description=__doc__.split("\n")[0])
+    ap.add_argument("--gamma", type=float, default=0.99)
+    ap.add_argument("--alpha", type=float, default=0.1)
+    args = ap.parse_args(argv)
+    for name, pi in (("full throttle", full_throttle), ("saturate at v = 1", saturate)):
+        for g in (1.0, args.gamma):
+            s = stats(pi, gamma=g, alpha=args.alpha)
+            print(f"{name:18s} γ={g:<5g} T={s['T']:3d} fined={s['fined']:2d} "
+                  f"mean={s['mean']:7.1f} CVaR_{args.alpha:g}={s['cvar']:7.1f}")
+        rows = improvement(pi, gamma=args.gamma, alpha=args.alpha)
+        better = [r for r in rows if r["gain"] > 1e-6]
+        print(f"  per-state CVaR improvement (γ={args.gamma:g}): {len(better)} of {len(rows)} states improve")
+        for r in better:
+            print(f"    t={r['t']:2d} x={r['x']:.2f} v={r['v']:.2f}: a={r['a']:+.2f} gives {r['cvar']:7.2f}, "
+                  f"a={r['best_a']:+.2f} gives {r['best_cvar']:7.2f} (+{r['gain']:.2f})")
+
+
+if __name__ == "__main__":
+    main()
