@@ -130,3 +130,22 @@ def test_cli_rejects_unknown_algorithm_with_the_valid_ones(capsys):
         car.main(["--algos", "ddpg", "--quick"])
     err = capsys.readouterr().err
     assert "ddpg" in err and "raac" in err and "wcpg" in err
+
+
+def test_cli_set_overrides_reach_every_run(tmp_path):
+    assert car.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path),
+                     "--set", "mu=0.05", "--set", "actor_hidden=[16, 16]"]) == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert res["config"]["online"] == {"mu": 0.05, "actor_hidden": [16, 16]}
+    assert res["config"]["online_defaults"]["mu"] == 0.05
+
+
+@pytest.mark.parametrize("item, words", [("bogus=1", ["bogus", "noise", "mu"]),
+                                         ("noise=fast", ["noise", "float"]),
+                                         ("actor_zero_init=3", ["actor_zero_init", "bool"]),
+                                         ("mu", ["KEY=VALUE"])])
+def test_cli_set_rejects_bad_overrides_by_name(item, words, capsys):
+    with pytest.raises(SystemExit):
+        car.main(["--quick", "--set", item])
+    err = capsys.readouterr().err
+    assert all(w in err for w in words), err

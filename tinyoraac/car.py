@@ -189,16 +189,35 @@ def main(argv=None) -> int:
     p.add_argument("--resume", action="store_true", help="continue the runs saved in OUT/checkpoints")
     p.add_argument("--quick", action="store_true",
                    help="a tiny budget (1 seed, 400 steps, 20 episodes): checks the pipeline in seconds")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a field of online.OnlineConfig for every run, e.g. --set mu=0.05 (repeatable)")
     args = p.parse_args(argv)
+    fields = {f.name for f in dataclasses.fields(online.OnlineConfig)} - {"algo", "seed", "env_steps", "warmup",
+                                                                           "distortion"}
+    overrides = {}
+    for item in args.set:
+        key, eq, value = item.partition("=")
+        if not eq or key not in fields:
+            p.error(f"--set {item!r}: expected KEY=VALUE with KEY one of {sorted(fields)} "
+                    f"(algorithm, seeds, steps, warm-up and distortion have their own options)")
+        try:
+            overrides[key] = json.loads(value)      # numbers, true/false, [64, 64]
+        except json.JSONDecodeError:
+            overrides[key] = value                  # a plain string, e.g. warmup_mode=uniform
+        default = getattr(online.OnlineConfig, key)
+        kinds = {bool: (bool,), int: (int,), float: (int, float), str: (str,), tuple: (list,)}.get(
+            type(default), (int, float))            # a None default (learning_starts, warmup_low...) is a number
+        if not isinstance(overrides[key], kinds) or (isinstance(overrides[key], bool) and bool not in kinds):
+            p.error(f"--set {item!r}: {key} takes a {kinds[-1].__name__}, like its default {default!r}")
     kw = dict(algos=tuple(a.lower() for a in args.algos), seeds=tuple(args.seeds), distortion=args.distortion,
               env_steps=args.steps, warmup=args.warmup, eval_episodes=args.episodes, workers=args.workers,
-              out=args.out, resume=args.resume)
+              out=args.out, resume=args.resume, online=overrides)
     if args.quick:
         kw.update({k: v for k, v in CarConfig.QUICK.items() if k != "seeds" or args.seeds == list(d.seeds)})
     try:
         cfg = CarConfig(**kw)
         cfg.check()
-    except TinyOraacError as e:
+    except (TinyOraacError, TypeError) as e:
         p.error(str(e))
     print(f"car: {len(cfg.algos)} algorithms × {len(cfg.seeds)} seeds, {cfg.env_steps} steps each, "
           f"{cfg.eval_episodes} evaluation episodes, {cfg.workers} workers", flush=True)
