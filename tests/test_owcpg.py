@@ -1,6 +1,8 @@
 """O-WCPG (owcpg.py over wcpg.py): the Gaussian CVaR against Monte Carlo, gradient checks and float32 of the O-WCPG
 losses, the offline loop (determinism, resume, best by CVaR, divergence), the run's config, the Gaussian-vs-empirical
 return helper, and a short offline run."""
+import json
+
 import numpy as np
 import pytest
 from autograd.test_util import check_grads
@@ -107,6 +109,11 @@ def test_short_offline_run_beats_a_uniform_random_policy(tmp_path):
     assert again["cvar_0.1"] == res["final"]["cvar_0.1"] and again["mean"] == res["final"]["mean"]
     d = owcpg.return_distribution(owcpg.load_run(tmp_path), "hopper-medium", episodes=8)
     assert np.all(d["sigma"] > 0) and np.isfinite(d["gaussian"]["cvar_0.1"]) and 0 < d["ks"] <= 1
+    # the CLI prints the same comparison and writes the figure and its numbers
+    assert owcpg.main([str(tmp_path), "--episodes", "8"]) == 0
+    saved = json.loads((tmp_path / "return_distribution.json").read_text())
+    assert saved["ks"] == pytest.approx(d["ks"]) and len(saved["returns"]) == 8
+    assert (tmp_path / "return_distribution.png").stat().st_size > 10_000
     rng = np.random.default_rng(0)
     rand = offline.evaluate_policy("hopper-medium", lambda s: rng.uniform(-1, 1, (len(s), 3)), 30, offline.FINAL_SEED)
     sel = res["selected"]
@@ -114,3 +121,10 @@ def test_short_offline_run_beats_a_uniform_random_policy(tmp_path):
     # (its CVaR need not be higher: a policy that falls early also meets fewer stochastic penalties)
     assert sel["mean"] > rand["mean"] + 25 and sel["duration"] > 3 * rand["duration"], (sel, rand)
     assert sel["step"] == max(res["evals"], key=lambda e: e["cvar_0.1"])["step"] and res["label"] == "O-WCPG"
+
+
+def test_cli_names_a_folder_that_is_not_an_owcpg_run(tmp_path, capsys):
+    (tmp_path / "run.json").write_text(json.dumps({"algo": "oraac", "dataset": "hopper-medium"}))
+    with pytest.raises(SystemExit):
+        owcpg.main([str(tmp_path)])
+    assert "not a finished O-WCPG run" in capsys.readouterr().err

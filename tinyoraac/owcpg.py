@@ -1,6 +1,7 @@
 """O-WCPG, the risk-averse offline baseline of Table 1 (paper Section 5.2, "Benchmarks").
 
     python -m tinyoraac.offline --dataset hopper-medium --algo o-wcpg --seed 0
+    python -m tinyoraac.owcpg RUN_DIR        # its Gaussian return against its rollouts: numbers and a PNG
 
 "We augment WCPG with a VAE to yield the O-WCPG algorithm": the Gaussian critic of the return's first two moments
 and the Gaussian-CVaR_α actor of ``tinyoraac.wcpg`` (Tang et al. 2020), with O-RAAC's VAE and perturbation actor
@@ -106,3 +107,44 @@ def return_distribution(state, dataset: str, episodes: int = 100, seed: int = 20
                       "quantiles": {f"{q:g}": float(np.quantile(G, q)) for q in levels}},
         "ks": ks, "grid": {"x": x, "pdf": pdf},
     }
+
+
+def main(argv=None) -> int:
+    """``python -m tinyoraac.owcpg RUN_DIR``: the return-distribution evidence for one finished O-WCPG run."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    from . import plots_offline
+    from .utils import TinyOraacError, write_json
+    p = argparse.ArgumentParser(prog="python -m tinyoraac.owcpg", description=main.__doc__)
+    p.add_argument("run", help="folder of a finished O-WCPG run (run.json, selected.npz)")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--which", default="selected", choices=["selected", "final"])
+    p.add_argument("--out", default=None, help="PNG path (default RUN/return_distribution.png)")
+    a = p.parse_args(argv)
+    run = Path(a.run)
+    try:
+        cfg = json.loads((run / "run.json").read_text()) if (run / "run.json").exists() else None
+        if cfg is None or cfg.get("algo") != "o-wcpg":
+            raise TinyOraacError(f"{run} is not a finished O-WCPG run (need run.json with algo o-wcpg and "
+                                 f"{a.which}.npz); train one with `python -m tinyoraac.offline --algo o-wcpg`")
+        if not (run / f"{a.which}.npz").exists():
+            raise TinyOraacError(f"{run / (a.which + '.npz')} is missing: the run has not finished")
+        d = return_distribution(load_run(run, a.which), cfg["dataset"], episodes=a.episodes)
+    except TinyOraacError as e:
+        p.error(str(e))
+    g, e = d["gaussian"], d["empirical"]
+    print(f"{cfg['dataset']} O-WCPG seed {cfg['seed']} ({a.which}), {d['episodes']} episodes, discounted "
+          f"γ = {d['gamma']:g}:\n  Gaussian  mean {g['mean']:8.1f}  std {g['std']:7.1f}  CVaR_0.1 {g['cvar_0.1']:8.1f}"
+          f"\n  rollouts  mean {e['mean']:8.1f}  std {e['std']:7.1f}  CVaR_0.1 {e['cvar_0.1']:8.1f}  skewness "
+          f"{e['skewness']:.2f}\n  KS distance {d['ks']:.2f}")
+    out = Path(a.out) if a.out else run / "return_distribution.png"
+    plots_offline.gaussian_vs_empirical(d, f"{cfg['dataset']} O-WCPG seed {cfg['seed']}", out)
+    write_json(out.with_suffix(".json"), {k: v for k, v in d.items() if k != "grid"})
+    print(f"wrote {out}, {out.with_suffix('.json')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -7,7 +7,9 @@ returns the Figure and, given a ``path``, saves a PNG:
   std over seeds (the paper's figures "learning-medium" / "learning-expert");
 * ``risk_histograms``: where the risk variable lies under the data and under the selected O-RAAC and O-D4PG
   policies, the safe region shaded (the paper's figure "medium_hist");
-* ``lambda_ablation``: CVaR_0.1 of the selected policy against λ per dataset (figure "lambda_analysis").
+* ``lambda_ablation``: CVaR_0.1 of the selected policy against λ per dataset (figure "lambda_analysis");
+* ``gaussian_vs_empirical``: O-WCPG's learned Gaussian return against its rollouts' returns (Section 5.2's
+  "possibly because the return distribution is not Gaussian"; takes ``owcpg.return_distribution``'s dict).
 """
 from __future__ import annotations
 
@@ -112,5 +114,27 @@ def dataset_risk(ds: dict, path=None):
         bx.hist(episode_returns(ds, key), 40, histtype="step", color=colour, label=name)
     bx.set_xlabel("episode return of the behaviour policy")
     bx.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def gaussian_vs_empirical(dist: dict, title: str = "O-WCPG", path=None):
+    """Histogram of the discounted returns with the critic's Gaussian mixture density, both CVaR_0.1 marked."""
+    G, g, e = np.asarray(dist["returns"]), dist["gaussian"], dist["empirical"]
+    fig, (ax, aq) = plt.subplots(1, 2, figsize=(10, 3.4))
+    ax.hist(G, bins=min(40, max(10, G.size // 3)), density=True, color="tab:gray", alpha=0.6,
+            label=f"rollouts (n = {G.size})")
+    ax.plot(dist["grid"]["x"], dist["grid"]["pdf"], color="tab:olive", label="critic: N(μ(s0), σ²(s0))")
+    ax.axvline(e["cvar_0.1"], color="k", ls="--", label=f"empirical CVaR$_{{0.1}}$ {e['cvar_0.1']:.0f}")
+    ax.axvline(g["cvar_0.1"], color="tab:olive", ls="--", label=f"Gaussian CVaR$_{{0.1}}$ {g['cvar_0.1']:.0f}")
+    ax.set_xlabel(f"discounted return (γ = {dist['gamma']:g})")
+    ax.set_title(f"{title}: skewness {e['skewness']:.2f}, KS distance {dist['ks']:.2f}", fontsize=10)
+    ax.legend(fontsize=7)
+    levels = sorted(float(q) for q in e["quantiles"])
+    aq.plot(levels, [e["quantiles"][f"{q:g}"] for q in levels], "o-", color="k", label="rollouts")
+    aq.plot(levels, [g["quantiles"][f"{q:g}"] for q in levels], "s--", color="tab:olive", label="Gaussian")
+    aq.set_xlabel("level τ")
+    aq.set_title("quantiles of the return", fontsize=10)
+    aq.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, path)
