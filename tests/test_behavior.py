@@ -1,11 +1,15 @@
 """ARS behaviour policies: learning on a short run, reproducibility, snapshot picking, the shipped files."""
+import os
+import signal
+
 import numpy as np
 import pytest
 
 from tinyoraac import behavior
-from tinyoraac.behavior import ARSConfig, LinearPolicy, load_policy, pick_snapshots, train
+from tinyoraac.behavior import ARSConfig, LinearPolicy, MLPPolicy, load_policy, pick_snapshots, train
+from tinyoraac.policies_nn import mlp_size
 from tinyoraac.envs.mujoco import DATASETS
-from tinyoraac.utils import TinyOraacError
+from tinyoraac.utils import TinyOraacError, TrainingInterrupted
 
 TINY = ARSConfig(env="hopper", seed=0, iterations=15, n_directions=8, top=4, step_size=0.02, noise=0.025,
                  eval_every=15, eval_episodes=2, workers=1)
@@ -57,6 +61,57 @@ def test_linear_policy_roundtrip_and_clipping(tmp_path):
     np.testing.assert_allclose(pol.act(obs[0]), np.clip(pol.M @ ((obs[0] - pol.mean) / pol.std), -1, 1))
     with pytest.raises(TinyOraacError, match="no behaviour policy"):
         load_policy("hopper-random")
+
+
+def test_mlp_policy_roundtrip_shapes_and_clipping(tmp_path):
+    rng = np.random.default_rng(0)
+    S, A, H = 11, 3, 8
+    pol = MLPPolicy(rng.normal(size=mlp_size(S, A, H)) * 3, rng.normal(size=S), rng.uniform(0.5, 2, S),
+                    {"env": "x"}, hidden=H)
+    back = load_policy(pol.save(tmp_path / "mlp.npz"))
+    assert isinstance(back, MLPPolicy) and back.hidden == H and back.metadata == {"env": "x"}
+    obs = rng.normal(size=(7, S))
+    acts = back.act(obs)
+    assert acts.shape == (7, A) and back.act(obs[0]).shape == (A,)
+    np.testing.assert_array_equal(acts, pol.act(obs))
+    np.testing.assert_allclose(back.act(obs[3]), acts[3])
+    assert np.abs(acts).max() == 1.0  # large weights: clipped to [-1, 1]
+    W1, b1, W2, b2 = np.split(pol.M, np.cumsum([H * S, H, A * H]))
+    z = (obs[0] - pol.mean) / pol.std
+    np.testing.assert_allclose(acts[0], np.clip(W2.reshape(A, H) @ np.tanh(W1.reshape(H, S) @ z + b1) + b2, -1, 1))
+    assert type(load_policy("hopper-expert")) is LinearPolicy  # the linear files still load
+
+
+def test_ars_trains_an_mlp_policy():
+    cfg = ARSConfig(**{**TINY.__dict__, "hidden": 16, "iterations": 12, "eval_every": 12})
+    run = train(cfg, verbose=False)
+    first, last = run["history"][0]["eval_return"], run["history"][-1]["eval_return"]
+    assert last > first + 100, (first, last)  # 135 → 329 for this seed
+    theta, mean, std, _, _ = run["snapshots"][-1]
+    assert theta.shape == (mlp_size(11, 3, 16),) and np.all(std > 0)
+    pol = MLPPolicy(theta, mean, std, {}, hidden=16)
+    assert pol.act(np.zeros(11)).shape == (3,)
+    with pytest.raises(TinyOraacError, match="hidden=-1"):
+        train(ARSConfig(**{**cfg.__dict__, "hidden": -1}), verbose=False)
+
+
+def test_mlp_training_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):
+    cfg = ARSConfig(**{**TINY.__dict__, "hidden": 8, "iterations": 6, "eval_every": 3, "n_directions": 4, "top": 2})
+    full = train(cfg, verbose=False)
+    real_save = behavior._save
+
+    def save_then_ctrl_c(*args):
+        real_save(*args)
+        os.kill(os.getpid(), signal.SIGINT)  # as if Ctrl-C were pressed during iteration 4
+    monkeypatch.setattr(behavior, "_save", save_then_ctrl_c)
+    with pytest.raises(TrainingInterrupted):
+        train(cfg, verbose=False, checkpoint_dir=tmp_path, checkpoint_every=4)
+    monkeypatch.setattr(behavior, "_save", real_save)
+    resumed = train(cfg, verbose=False, checkpoint_dir=tmp_path, checkpoint_every=4, resume=True)
+    assert len(resumed["snapshots"]) == len(full["snapshots"]) == 3
+    for a, b in zip(full["snapshots"], resumed["snapshots"]):
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[3] == b[3]
 
 
 @pytest.mark.parametrize("name", sorted(DATASETS))

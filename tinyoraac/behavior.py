@@ -6,6 +6,9 @@ with ARS V2-t and ships them under ``tinyoraac/policies/``:
 
     a = clip(M (s − μ) / σ, −1, 1)         M (A, S) linear weights, μ, σ running state statistics
 
+or, with ``hidden`` H > 0, a one-hidden-layer tanh MLP whose weights are one flat vector θ that ARS perturbs
+like M (``policies_nn.py``; Walker2d's shipped policies are an MLP, H = 32).
+
 One ARS iteration (Algorithm 2 of Mania et al., version V2-t):
   1. draw N directions δ_k (A, S) ~ N(0, I) and roll out M ± ν δ_k (one episode each, μ, σ frozen);
   2. keep the top b directions by max(r⁺_k, r⁻_k); σ_R = std of those 2b returns;
@@ -38,12 +41,14 @@ from pathlib import Path
 import numpy as np
 
 from . import checkpoint
-from .utils import (Progress, TinyOraacError, TrainingInterrupted, as_generator, atomic_write,
-                    interrupt_between_steps, write_json)
+from .policies_nn import POLICY_DIR, LinearPolicy, MLPPolicy, forward, init_params, load_policy, make_policy
+from .utils import Progress, TinyOraacError, TrainingInterrupted, as_generator, interrupt_between_steps, write_json
+
+__all__ = ["ARSConfig", "PRESETS", "LinearPolicy", "MLPPolicy", "load_policy", "train", "train_and_ship",
+           "pick_snapshots"]
 
 ENV_IDS = {"hopper": "Hopper-v5", "walker2d": "Walker2d-v5", "halfcheetah": "HalfCheetah-v5"}
 HORIZONS = {"hopper": 500, "walker2d": 500, "halfcheetah": 200}
-POLICY_DIR = Path(__file__).parent / "policies"
 
 
 @dataclass
@@ -60,52 +65,17 @@ class ARSConfig:
     eval_every: int = 10           # evaluate (and snapshot) every this many iterations
     eval_episodes: int = 5         # episodes per evaluation
     workers: int = 2               # rollout processes
+    hidden: int = 0                # 0: linear policy; H > 0: one hidden layer of H tanh units
 
 
 # Settings that produced the shipped policies (probed: see docs/datasets.md).
 PRESETS = {
     "hopper": ARSConfig(env="hopper", iterations=600, n_directions=8, top=4, step_size=0.02, noise=0.025),
-    "walker2d": ARSConfig(env="walker2d", iterations=700, n_directions=16, top=8, step_size=0.02, noise=0.03),
+    "walker2d": ARSConfig(env="walker2d", iterations=800, n_directions=16, top=8, step_size=0.02, noise=0.03,
+                          hidden=32),  # the linear policy (hidden=0) stayed near 1000 (docs/datasets.md)
     "halfcheetah": ARSConfig(env="halfcheetah", iterations=800, n_directions=16, top=8, step_size=0.02,
                              noise=0.03, shift=0.0, flip_limit=1.0, eval_episodes=10),
 }
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# The linear policy and its files
-# ---------------------------------------------------------------------------------------------------------------
-@dataclass
-class LinearPolicy:
-    """``a = clip(M (s − mean) / std, −1, 1)``; ``metadata`` is a json-able dict (env, return, steps, seed...)."""
-    M: np.ndarray        # (A, S)
-    mean: np.ndarray     # (S,)
-    std: np.ndarray      # (S,)
-    metadata: dict
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Action(s) for observation(s) ``obs`` (S,) or (B, S)."""
-        z = (np.asarray(obs, np.float64) - self.mean) / self.std
-        return np.clip(z @ self.M.T, -1.0, 1.0)
-
-    def save(self, path) -> Path:
-        meta = json.dumps(self.metadata, sort_keys=True)
-        path = atomic_write(path, lambda tmp: np.savez(tmp, M=self.M, mean=self.mean, std=self.std,
-                                                       metadata=np.array(meta)), suffix=".npz")
-        path.chmod(0o644)  # shipped with the package: readable by everyone
-        return path
-
-
-def load_policy(name_or_path) -> LinearPolicy:
-    """A shipped policy by name (``"hopper-expert"``) or any policy ``.npz`` path."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = POLICY_DIR / f"{name_or_path}.npz"
-    if not path.exists():
-        shipped = sorted(p.stem for p in POLICY_DIR.glob("*.npz"))
-        raise TinyOraacError(f"no behaviour policy {name_or_path!r} ({path}); shipped: {shipped}. "
-                             f"Train one with `python -m tinyoraac.behavior train ENV`.")
-    with np.load(path) as f:
-        return LinearPolicy(f["M"], f["mean"], f["std"], json.loads(str(f["metadata"])))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -125,15 +95,17 @@ def _init_worker(env: str) -> None:
     _ENV = _make_raw_env(env)
 
 
-def rollout(env, M, mean, std, horizon: int, seed: int, shift: float = 0.0, flip_limit: float = 0.0):
-    """One episode of the linear policy. Returns (return of r − shift, steps, Σs, Σs², true return)."""
+def rollout(env, M, mean, std, horizon: int, seed: int, shift: float = 0.0, flip_limit: float = 0.0,
+            hidden: int = 0):
+    """One episode of the policy with parameters ``M`` (linear, or the MLP's θ when ``hidden`` > 0).
+    Returns (return of r − shift, steps, Σs, Σs², true return)."""
     obs, _ = env.reset(seed=int(seed))
     total = true_total = 0.0
     s_sum, s_sq = np.zeros_like(mean), np.zeros_like(mean)
     for t in range(horizon):
         s_sum += obs
         s_sq += obs * obs
-        a = np.clip(M @ ((obs - mean) / std), -1.0, 1.0)
+        a = forward(M, (obs - mean) / std, hidden)
         obs, r, terminated, _, _ = env.step(a)
         total += r - shift
         true_total += r
@@ -143,15 +115,15 @@ def rollout(env, M, mean, std, horizon: int, seed: int, shift: float = 0.0, flip
 
 
 def _pair_task(args):
-    M, mean, std, delta, noise, horizon, seed, shift, flip = args
-    plus = rollout(_ENV, M + noise * delta, mean, std, horizon, seed, shift, flip)
-    minus = rollout(_ENV, M - noise * delta, mean, std, horizon, seed, shift, flip)
+    M, mean, std, delta, noise, horizon, seed, shift, flip, hidden = args
+    plus = rollout(_ENV, M + noise * delta, mean, std, horizon, seed, shift, flip, hidden)
+    minus = rollout(_ENV, M - noise * delta, mean, std, horizon, seed, shift, flip, hidden)
     return plus, minus
 
 
 def _eval_task(args):
-    M, mean, std, horizon, seed, flip = args
-    return rollout(_ENV, M, mean, std, horizon, seed, flip_limit=flip)[4]
+    M, mean, std, horizon, seed, flip, hidden = args
+    return rollout(_ENV, M, mean, std, horizon, seed, flip_limit=flip, hidden=hidden)[4]
 
 
 def make_pool(env: str, workers: int):
@@ -160,9 +132,9 @@ def make_pool(env: str, workers: int):
     return ctx.Pool(workers, initializer=_init_worker, initargs=(env,))
 
 
-def evaluate(pool, M, mean, std, horizon: int, seeds, flip_limit: float = 0.0) -> np.ndarray:
+def evaluate(pool, M, mean, std, horizon: int, seeds, flip_limit: float = 0.0, hidden: int = 0) -> np.ndarray:
     """True (unshifted) returns of the deterministic policy, one per reset seed (``flip_limit`` as in training)."""
-    return np.array(pool.map(_eval_task, [(M, mean, std, horizon, int(s), flip_limit) for s in seeds]))
+    return np.array(pool.map(_eval_task, [(M, mean, std, horizon, int(s), flip_limit, hidden) for s in seeds]))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -178,7 +150,7 @@ def _save(folder, cfg, it, rng, M, mean, std, stats, steps, eval_seeds, history,
 
 def _load(folder, cfg, rng):
     tree, meta = checkpoint.load_raw(folder)
-    if meta["config"] != asdict(cfg):
+    if {"hidden": 0, **meta["config"]} != asdict(cfg):  # runs saved before ``hidden`` existed were linear
         raise checkpoint.CheckpointMismatch(f"{folder} holds an ARS run with other settings: {meta['config']}")
     rng.bit_generator.state = meta["rng"]
     snaps = [(d["M"], d["mean"], d["std"], r, t) for d, (r, t) in zip(tree.get("snapshots", []),
@@ -189,22 +161,26 @@ def _load(folder, cfg, rng):
 
 def train(cfg: ARSConfig, verbose: bool = True, checkpoint_dir=None, checkpoint_every: int = 10,
           resume: bool = False) -> dict:
-    """Run ARS; returns ``{"config", "history": [...], "snapshots": [(M, mean, std, eval_return, steps)]}``.
+    """Run ARS; returns ``{"config", "history": [...], "snapshots": [(M, mean, std, eval_return, steps)]}``
+    (M: the (A, S) linear weights, or the MLP's flat θ when ``cfg.hidden`` > 0).
 
     With ``checkpoint_dir`` the run is saved every ``checkpoint_every`` iterations and on Ctrl-C (between
     iterations); ``resume=True`` continues it and ends with exactly the weights of an uninterrupted run.
     """
     if cfg.env not in ENV_IDS:
         raise TinyOraacError(f"unknown env {cfg.env!r}; choose one of {sorted(ENV_IDS)}")
+    if cfg.hidden < 0:
+        raise TinyOraacError(f"hidden={cfg.hidden} must be 0 (linear) or a number of hidden units")
     if not 0 < cfg.top <= cfg.n_directions:
         raise TinyOraacError(f"top b={cfg.top} must be in 1..N={cfg.n_directions}")
     rng = as_generator(cfg.seed)
     horizon = HORIZONS[cfg.env]
     probe = _make_raw_env(cfg.env)
     S, A = probe.observation_space.shape[0], probe.action_space.shape[0]
-    M, mean, std = np.zeros((A, S)), np.zeros(S), np.ones(S)
+    mean, std = np.zeros(S), np.ones(S)
     n, s_sum, s_sq = 0, np.zeros(S), np.zeros(S)
     eval_seeds = rng.integers(2**31, size=cfg.eval_episodes)  # the same episodes at every evaluation
+    M = init_params(S, A, cfg.hidden, rng)  # linear: zeros, no draw
     history, snapshots, steps, t0, start = [], [], 0, time.time(), 0
     if resume and checkpoint.exists(checkpoint_dir):
         start, M, mean, std, (n, s_sum, s_sq), steps, eval_seeds, history, snapshots = _load(checkpoint_dir, cfg, rng)
@@ -219,17 +195,18 @@ def train(cfg: ARSConfig, verbose: bool = True, checkpoint_dir=None, checkpoint_
                 raise TrainingInterrupted(it, checkpoint_dir)
             if it % cfg.eval_every == 0 or it == cfg.iterations:
                 # selection uses the training episodes' end rule: a cheetah that flips scores low
-                ret = float(np.mean(evaluate(pool, M, mean, std, horizon, eval_seeds, cfg.flip_limit)))
+                rets = evaluate(pool, M, mean, std, horizon, eval_seeds, cfg.flip_limit, cfg.hidden)
+                ret = float(np.mean(rets))
                 snapshots.append((M.copy(), mean.copy(), std.copy(), ret, steps))
                 history.append({"iteration": it, "steps": steps, "eval_return": ret,
                                 "seconds": time.time() - t0})
                 bar.update(0, eval_return=ret, steps=steps)
             if it == cfg.iterations:
                 break
-            deltas = rng.standard_normal((cfg.n_directions, A, S))
+            deltas = rng.standard_normal((cfg.n_directions, *M.shape))
             seeds = rng.integers(2**31, size=cfg.n_directions)
-            tasks = [(M, mean, std, deltas[k], cfg.noise, horizon, int(seeds[k]), cfg.shift, cfg.flip_limit)
-                     for k in range(cfg.n_directions)]
+            tasks = [(M, mean, std, deltas[k], cfg.noise, horizon, int(seeds[k]), cfg.shift, cfg.flip_limit,
+                      cfg.hidden) for k in range(cfg.n_directions)]
             results = pool.map(_pair_task, tasks)
             r_plus = np.array([p[0] for p, _ in results])
             r_minus = np.array([m[0] for _, m in results])
@@ -239,7 +216,7 @@ def train(cfg: ARSConfig, verbose: bool = True, checkpoint_dir=None, checkpoint_
                     steps += t
             top = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:cfg.top]
             sigma_r = np.std(np.concatenate([r_plus[top], r_minus[top]])) + 1e-8
-            M = M + cfg.step_size / (cfg.top * sigma_r) * np.einsum("k,kas->as", r_plus[top] - r_minus[top],
+            M = M + cfg.step_size / (cfg.top * sigma_r) * np.einsum("k,k...->...", r_plus[top] - r_minus[top],
                                                                     deltas[top])
             mean = s_sum / n
             var = s_sq / n - mean**2
@@ -273,13 +250,13 @@ def train_and_ship(cfg: ARSConfig, out_dir=POLICY_DIR, final_episodes: int = 20,
     with make_pool(cfg.env, cfg.workers) as pool:
         for level, i in (("medium", medium), ("expert", expert)):
             M, mean, std, sel_ret, steps = run["snapshots"][i]
-            rets = evaluate(pool, M, mean, std, HORIZONS[cfg.env], seeds)
+            rets = evaluate(pool, M, mean, std, HORIZONS[cfg.env], seeds, hidden=cfg.hidden)
             meta = {"env": cfg.env, "env_id": ENV_IDS[cfg.env], "level": level, "horizon": HORIZONS[cfg.env],
                     "return_mean": float(rets.mean()), "return_std": float(rets.std()),
                     "return_min": float(rets.min()), "eval_episodes": final_episodes,
                     "selection_return": sel_ret, "iteration": run["history"][i]["iteration"],
                     "env_steps": int(steps), "seed": cfg.seed, "command": command, "config": asdict(cfg)}
-            LinearPolicy(M, mean, std, meta).save(Path(out_dir) / f"{cfg.env}-{level}.npz")
+            make_policy(M, mean, std, meta, cfg.hidden).save(Path(out_dir) / f"{cfg.env}-{level}.npz")
             out[level] = meta
     out["history"], out["seconds"] = run["history"], time.time() - t0
     write_json(Path(out_dir) / f"{cfg.env}-history.json", out).chmod(0o644)
