@@ -162,8 +162,8 @@ DATASETS = {s.name: s for s in [
     _spec("halfcheetah", "expert", 5.7, "median (paper's v̄ = 10: 0 % risky)"),
     _spec("hopper", "medium", 0.03, "median (paper's θ̄ = 0.1: 2 % risky)"),
     _spec("hopper", "expert"),                                             # |θ| > 0.1: 67 % risky
-    _spec("walker2d", "medium"),                                           # |θ| > 0.5: 29 % risky
-    _spec("walker2d", "expert", 0.29, "median (paper's θ̄ = 0.5: 9 % risky)"),
+    _spec("walker2d", "medium", 0.15, "median (paper's θ̄ = 0.5: 12 % risky)"),
+    _spec("walker2d", "expert", 0.21, "median (paper's θ̄ = 0.5: 6 % risky)"),
 ]}
 
 
