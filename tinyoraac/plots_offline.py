@@ -122,11 +122,14 @@ def gaussian_vs_empirical(dist: dict, title: str = "O-WCPG", path=None):
     """Histogram of the discounted returns with the critic's Gaussian mixture density, both CVaR_0.1 marked."""
     G, g, e = np.asarray(dist["returns"]), dist["gaussian"], dist["empirical"]
     fig, (ax, aq) = plt.subplots(1, 2, figsize=(10, 3.4))
-    ax.hist(G, bins=min(40, max(10, G.size // 3)), density=True, color="tab:gray", alpha=0.6,
-            label=f"rollouts (n = {G.size})")
+    heights, _, _ = ax.hist(G, bins=min(40, max(10, G.size // 3)), density=True, color="tab:gray", alpha=0.6,
+                            label=f"rollouts (n = {G.size})")
     ax.plot(dist["grid"]["x"], dist["grid"]["pdf"], color="tab:olive", label="critic: N(μ(s0), σ²(s0))")
     ax.axvline(e["cvar_0.1"], color="k", ls="--", label=f"empirical CVaR$_{{0.1}}$ {e['cvar_0.1']:.0f}")
     ax.axvline(g["cvar_0.1"], color="tab:olive", ls="--", label=f"Gaussian CVaR$_{{0.1}}$ {g['cvar_0.1']:.0f}")
+    if np.max(dist["grid"]["pdf"]) > 3 * heights.max():     # a near-degenerate Gaussian would hide the data
+        ax.set_ylim(0, 3 * heights.max())
+        ax.text(0.99, 0.97, "Gaussian density clipped", transform=ax.transAxes, ha="right", va="top", fontsize=7)
     ax.set_xlabel(f"discounted return (γ = {dist['gamma']:g})")
     ax.set_title(f"{title}: skewness {e['skewness']:.2f}, KS distance {dist['ks']:.2f}", fontsize=10)
     ax.legend(fontsize=7)
