@@ -1,6 +1,6 @@
 """Builds notebooks/02_mujoco_medium.ipynb and 03_mujoco_expert.ipynb (one template, two datasets).
 
-    python notebooks/_build_02_03_mujoco.py            # write both (no outputs)
+    python notebooks/_build_02_03_mujoco.py [02 | 03]  # write both, or one (no outputs)
     make notebooks                                     # execute every notebook in place
 """
 from pathlib import Path
@@ -84,16 +84,20 @@ comparable to the risk-neutral agents, by moving the risk variable into the safe
 above). That needs a trade-off: risky behaviour that *pays* on average, so that the mean-maximiser keeps it.
 The cell on rewards says whether this dataset has one; where it does not, both agents learn to avoid the risk
 and their CVaRs are close. The README's 'Offline MuJoCo' section has the multi-seed figures."""),
-    "03": dict(dataset="hopper-expert", steps=3000, title="Offline MuJoCo, expert data: risk aversion and the mean",
+    "03": dict(dataset="halfcheetah-expert", steps=3000, title="Offline MuJoCo, expert data: risk aversion and the mean",
                intro="""The paper's Section 5.3 turns to the *expert* datasets. They are narrow: an expert visits few states
 and takes nearly one action in each, so the bootstrapped critic is trusted far from the data. The paper
 argues (eq. 9) that a risk-averse criterion is a distributionally robust one, which makes O-RAAC cautious
 where the critic is uncertain, so that optimising CVaR_0.1 can *help the mean* when data is not diverse.
 We check that on our own expert data.""",
-               closing="""**Reading the numbers.** Compare the two agents' *means* (not only their CVaRs): the paper reports
-O-RAAC's mean on the expert datasets above O-D4PG's. With a budget of minutes and a single seed the
-difference is within the noise more often than not; the README's 'Offline MuJoCo' section has the multi-seed
-figures and says which claims hold on our data."""),
+               closing="""**Reading the numbers.** Compare the two agents' *means*, not only their CVaRs: the paper reports
+O-RAAC's mean on the expert datasets above O-D4PG's. On halfcheetah-expert our sweep agrees (2 seeds, default
+budget: O-RAAC_0.1 CVaR_0.1 598, mean 679; O-D4PG −98 and 314; the cell above prints the current numbers):
+O-D4PG's mean-maximising actor leaves the narrow data and its critic is wrong there, while the CVaR actor
+stays where the critic's lower quantiles are high, which is also where the data is. One seed of a few
+minutes can still land anywhere; the README's 'Offline MuJoCo' section has the table, and says where our
+data departs from the paper's (hopper-expert: both agents learn to fall early, which avoids the penalties).
+Run `DATASET = "hopper-expert"` or `"walker2d-expert"` in the first cell to see the other expert datasets."""),
 }
 
 
@@ -134,5 +138,6 @@ def build(key: str) -> None:
 
 
 if __name__ == "__main__":
-    for k in TEXT:
+    import sys
+    for k in sys.argv[1:] or TEXT:     # e.g. `python notebooks/_build_02_03_mujoco.py 03` rebuilds one
         build(k)
