@@ -126,7 +126,10 @@ class Progress:
         self.total, self.desc, self.n = int(total), desc, 0
         self.stream = stream or sys.stderr
         self.every, self.enabled = every, enabled and os.environ.get("TINYORAAC_QUIET") != "1"
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        # a terminal, or a Jupyter output stream (which renders "\r" as an overwrite, so a notebook shows one
+        # updating line per training run instead of a new line every few seconds)
+        self.tty = (hasattr(self.stream, "isatty") and self.stream.isatty()) or \
+            type(self.stream).__module__.startswith("ipykernel")
         self.t0 = self.last = time.time()
         self.info = ""
 
