@@ -137,6 +137,8 @@ def _bandit(T=200, reward=1.0):
             "rewards": np.full(T, reward, "f4"), "next_observations": s, "terminals": np.zeros(T, bool)}
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
+                            "ignore:invalid value encountered:RuntimeWarning")  # the divergence this test provokes
 def test_divergence_names_the_network_the_step_and_the_checkpoint(tmp_path):
     cfg = oraac.Config(steps=50, batch_size=16, critic_width=8, actor_hidden=(8,), vae_hidden=(8,), log_every=5)
     with pytest.raises(DivergenceError, match=r"critic (loss|gradient) .* step 1\b.*none saved"):
