@@ -34,3 +34,17 @@ def test_a_jupyter_stream_gets_one_overwritten_line(monkeypatch):
 
 def test_quiet_prints_nothing(monkeypatch):
     assert _run(io.StringIO(), monkeypatch, quiet="1") == ""
+
+
+def test_parse_settings_reads_json_values_and_keeps_strings():
+    from tinyoraac.utils import parse_settings
+    got = parse_settings(["mu=0.05", "actor_hidden=[16, 16]", "actor_zero_init=false", "distortion=cvar:0.25"])
+    assert got == {"mu": 0.05, "actor_hidden": [16, 16], "actor_zero_init": False, "distortion": "cvar:0.25"}
+
+
+def test_parse_settings_names_a_malformed_item_and_the_hint():
+    import pytest
+    from tinyoraac.utils import TinyOraacError, parse_settings
+    for item in ("mu", "=3", "not a key=1"):
+        with pytest.raises(TinyOraacError, match="KEY=VALUE with KEY one of the fields"):
+            parse_settings([item], "one of the fields")

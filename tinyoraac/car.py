@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 from . import distortions, evaluate, online  # noqa: E402
 from .envs import car as car_env  # noqa: E402
 from .metrics import mean_std  # noqa: E402
-from .utils import Progress, TinyOraacError, write_json  # noqa: E402
+from .utils import Progress, TinyOraacError, parse_settings, write_json  # noqa: E402
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
 METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
@@ -194,21 +194,19 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     fields = {f.name for f in dataclasses.fields(online.OnlineConfig)} - {"algo", "seed", "env_steps", "warmup",
                                                                            "distortion"}
-    overrides = {}
-    for item in args.set:
-        key, eq, value = item.partition("=")
-        if not eq or key not in fields:
-            p.error(f"--set {item!r}: expected KEY=VALUE with KEY one of {sorted(fields)} "
+    try:
+        overrides = parse_settings(args.set, f"one of {sorted(fields)}")
+    except TinyOraacError as e:
+        p.error(str(e))
+    for key, value in overrides.items():
+        if key not in fields:
+            p.error(f"--set {key}=...: {key} is not one of {sorted(fields)} "
                     f"(algorithm, seeds, steps, warm-up and distortion have their own options)")
-        try:
-            overrides[key] = json.loads(value)      # numbers, true/false, [64, 64]
-        except json.JSONDecodeError:
-            overrides[key] = value                  # a plain string, e.g. warmup_mode=uniform
         default = getattr(online.OnlineConfig, key)
         kinds = {bool: (bool,), int: (int,), float: (int, float), str: (str,), tuple: (list,)}.get(
             type(default), (int, float))            # a None default (learning_starts, warmup_low...) is a number
-        if not isinstance(overrides[key], kinds) or (isinstance(overrides[key], bool) and bool not in kinds):
-            p.error(f"--set {item!r}: {key} takes a {kinds[-1].__name__}, like its default {default!r}")
+        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
+            p.error(f"--set {key}={value!r}: {key} takes a {kinds[-1].__name__}, like its default {default!r}")
     kw = dict(algos=tuple(a.lower() for a in args.algos), seeds=tuple(args.seeds), distortion=args.distortion,
               env_steps=args.steps, warmup=args.warmup, eval_episodes=args.episodes, workers=args.workers,
               out=args.out, resume=args.resume, online=overrides)

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import checkpoint, data, evaluate, nn, oraac
 from .envs.mujoco import dataset_spec, make_env
-from .utils import DivergenceError, TinyOraacError, TrainingInterrupted, write_json
+from .utils import DivergenceError, TinyOraacError, TrainingInterrupted, parse_settings, write_json
 
 EVAL_SEED, FINAL_SEED = 100_000, 200_000   # episode seeds: training-time evaluations / final evaluations
 
@@ -247,15 +247,10 @@ def main(argv=None) -> None:
     p.add_argument("--checkpoint-every", type=int, default=1000, help="save the training state every N steps")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run saved in DIR")
     a = p.parse_args(argv)
-    agent = {}
-    for item in a.set:
-        key, eq, value = item.partition("=")
-        if not eq or not key.isidentifier():
-            p.error(f"--set {item!r}: expected KEY=VALUE with KEY a setting of the algorithm's Config")
-        try:
-            agent[key] = json.loads(value)          # numbers, true/false, [64, 64]
-        except json.JSONDecodeError:
-            agent[key] = value                      # a plain string, e.g. a distortion spec
+    try:
+        agent = parse_settings(a.set, "a setting of the algorithm's Config")
+    except TinyOraacError as e:
+        p.error(str(e))
     try:
         cfg = _resumed_config(a.resume) if a.resume else OfflineConfig(
             dataset=a.dataset, algo=a.algo, distortion=a.distortion, seed=a.seed, preset=a.preset, steps=a.steps,

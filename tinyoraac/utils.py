@@ -192,6 +192,21 @@ def keep_freed_memory() -> bool:
         return False
 
 
+def parse_settings(items, hint: str = "a setting") -> dict:
+    """``--set KEY=VALUE`` options to ``{KEY: VALUE}``; VALUE is read as JSON (numbers, true/false, [64, 64]) and
+    kept as a plain string otherwise (e.g. a distortion spec). TinyOraacError names a malformed item and ``hint``."""
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key.isidentifier():
+            raise TinyOraacError(f"--set {item!r}: expected KEY=VALUE with KEY {hint}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
 def as_generator(seed_or_rng) -> np.random.Generator:
     """A ``np.random.Generator`` from an int seed, a ``SeedSequence`` or an existing generator (returned as is)."""
     if isinstance(seed_or_rng, np.random.Generator):
