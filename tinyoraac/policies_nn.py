@@ -84,11 +84,7 @@ class LinearPolicy:
 @dataclass
 class MLPPolicy(LinearPolicy):
     """``a = clip(W₂ tanh(W₁ (s − mean) / std + b₁) + b₂, −1, 1)`` with θ = [W₁, b₁, W₂, b₂] flat."""
-    hidden: int = 32
-
-    @property
-    def params(self) -> np.ndarray:
-        return self.M  # the flat θ
+    hidden: int = 32     # M holds the flat θ; ``params`` (inherited) returns it
 
     def _arrays(self) -> dict:
         return {"theta": self.M, "hidden": np.array(self.hidden)}
