@@ -92,13 +92,15 @@ def test_return_distribution_compares_the_gaussian_with_the_rollouts(monkeypatch
     ks = max(np.max(np.abs(np.arange(1, 7) / 6 - F_at)), np.max(np.abs(np.arange(6) / 6 - F_at)))
     assert out["ks"] == pytest.approx(ks) and 0 < out["ks"] <= 1
     assert out["empirical"]["mean"] == pytest.approx(np.mean(G)) and out["returns"].shape == (6,)
+    # the rollouts' own Gaussian: 1.7550 = φ(Φ⁻¹(0.1)) / 0.1 by hand (φ(−1.2816) = 0.17550)
+    assert out["matched"]["cvar_0.1"] == pytest.approx(np.mean(G) - 1.7550 * np.std(G), abs=1e-3 * (1 + np.std(G)))
     assert np.trapezoid(out["grid"]["pdf"], out["grid"]["x"]) == pytest.approx(1.0, abs=1e-3)
     # the discounted return differs from the undiscounted one (γ = 0.9 of the critic)
     assert not np.allclose(out["returns"], out["undiscounted"])
 
 
 # ------------------------------------------------------------------------------------------ a short offline run
-def test_short_offline_run_beats_a_uniform_random_policy(tmp_path):
+def test_short_offline_run_beats_a_uniform_random_policy(tmp_path, capsys):
     ds = data.make("hopper-medium", size=20_000, seed=0, verbose=False)
     cfg = offline.OfflineConfig(dataset="hopper-medium", algo="o-wcpg", steps=800, eval_every=200, eval_episodes=10,
                                 final_episodes=30, agent=dict(batch_size=128, vae_hidden=(64, 64)))
@@ -114,6 +116,11 @@ def test_short_offline_run_beats_a_uniform_random_policy(tmp_path):
     saved = json.loads((tmp_path / "return_distribution.json").read_text())
     assert saved["ks"] == pytest.approx(d["ks"]) and len(saved["returns"]) == 8
     assert (tmp_path / "return_distribution.png").stat().st_size > 10_000
+    # several runs end with the per-dataset summary (the same run twice: its error is the median of two equals)
+    capsys.readouterr()
+    assert owcpg.main([str(tmp_path), str(tmp_path), "--episodes", "8"]) == 0
+    err = saved["gaussian"]["cvar_0.1"] - saved["empirical"]["cvar_0.1"]
+    assert f"| hopper-medium | 2 | {err:+.1f} (size {abs(err):.1f}) |" in capsys.readouterr().out
     rng = np.random.default_rng(0)
     rand = offline.evaluate_policy("hopper-medium", lambda s: rng.uniform(-1, 1, (len(s), 3)), 30, offline.FINAL_SEED)
     sel = res["selected"]
@@ -128,3 +135,9 @@ def test_cli_names_a_folder_that_is_not_an_owcpg_run(tmp_path, capsys):
     with pytest.raises(SystemExit):
         owcpg.main([str(tmp_path)])
     assert "not a finished O-WCPG run" in capsys.readouterr().err
+
+
+def test_cli_out_names_one_png_so_it_takes_one_run(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        owcpg.main([str(tmp_path), str(tmp_path), "--out", str(tmp_path / "x.png")])
+    assert "give one RUN_DIR" in capsys.readouterr().err
