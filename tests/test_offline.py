@@ -112,6 +112,25 @@ def test_sweep_skips_finished_runs_and_takes_any_executor(small_hopper, tmp_path
     assert "| Behavior | 4 |" in table.markdown(table.collect(more))
 
 
+def test_lambda_sweep_jobs_and_figure(tmp_path):
+    jobs = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "VAE"], 2, tmp_path, lambdas=(0.1, 0.5))
+    folders = sorted(str(f.relative_to(tmp_path)) for _, _, f in jobs)
+    # λ runs get their own folders; the VAE has no λ, so it is run once per seed, not once per λ
+    assert folders == ["hopper-medium/O-RAAC_0.1/lam0.1/seed0", "hopper-medium/O-RAAC_0.1/lam0.1/seed1",
+                       "hopper-medium/O-RAAC_0.1/lam0.5/seed0", "hopper-medium/O-RAAC_0.1/lam0.5/seed1",
+                       "hopper-medium/VAE/seed0", "hopper-medium/VAE/seed1"]
+    assert [c.resolved()["lam"] for _, c, _ in jobs[:4]] == [0.1, 0.1, 0.5, 0.5]
+    # the default λ of a dataset is the same run as that λ given explicitly (so a λ sweep can reuse the table's)
+    default = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path)[0][1]
+    explicit = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path, lambdas=(0.25,))[0][1]
+    assert default.resolved() == explicit.resolved()
+    from tinyoraac import plots_offline
+    fig = plots_offline.lambda_ablation({"hopper-medium": {0.1: [1.0, 3.0], 0.5: [-2.0]}}, tmp_path / "lam.png")
+    (line,) = fig.axes[0].get_lines()[:1]
+    assert list(line.get_xdata()) == [0.1, 0.5] and list(line.get_ydata()) == [2.0, -2.0]   # means over seeds
+    assert (tmp_path / "lam.png").stat().st_size > 5_000
+
+
 def test_unknown_row_is_refused(tmp_path):
     with pytest.raises(TinyOraacError, match="O-RAAC_0.1"):
         table.make_jobs(["hopper-medium"], ["BCQ"], 1, tmp_path)

@@ -78,14 +78,19 @@ def risk_histograms(runs: dict, rows=("O-RAAC_0.1", "O-D4PG"), path=None):
 
 
 def lambda_ablation(points: dict, path=None):
-    """``points = {dataset: {λ: [CVaR_0.1 per seed]}}``: CVaR_0.1 (mean ± std over seeds) against λ."""
+    """``points = {dataset: {λ: [CVaR_0.1 per seed]}}``: CVaR_0.1 (mean ± std over seeds, and each seed) against λ."""
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     for i, (name, by_lam) in enumerate(points.items()):
         lams = sorted(by_lam)
         m = [np.mean(by_lam[l]) for l in lams]
         sd = [np.std(by_lam[l]) for l in lams]
         ax.errorbar(lams, m, yerr=sd, marker="o", capsize=3, label=name, color=f"C{i}")
+        for l in lams:                                   # every seed, so that n = 1 points read as such
+            ax.scatter([l] * len(by_lam[l]), by_lam[l], s=10, color=f"C{i}", alpha=0.4)
     ax.set_xscale("log")
+    ticks = sorted({l for by_lam in points.values() for l in by_lam})
+    ax.set_xticks(ticks, [f"{l:g}" for l in ticks])
+    ax.minorticks_off()
     ax.set_xlabel("λ (perturbation scale)")
     ax.set_ylabel("CVaR$_{0.1}$ of the selected policy")
     ax.legend(fontsize=8)
