@@ -60,16 +60,16 @@ FIGS = '''plots_offline.learning_curves({DATASET: runs});
 plots_offline.risk_histograms({DATASET: runs});'''
 
 SWEEP = '''# Results of the full sweep, if it has been run: python -m tinyoraac.table --datasets DATASET_NAME --out runs/table
+# (read from each finished run's results.json, whatever sweep command made it)
 root = Path.cwd().parent if Path.cwd().name == "notebooks" else Path.cwd()
-sweep = root / "runs" / "table" / "table.json"
-if sweep.exists():
-    cells = json.loads(sweep.read_text())["datasets"].get(DATASET, {}).get("algorithms", {})
-    for row, cell in cells.items():
-        s = cell["summary"]
-        print(f"{row:>12}  CVaR_0.1 {s['cvar_0.1']['mean']:7.1f} ({s['cvar_0.1']['std']:.1f})  "
-              f"mean {s['mean']['mean']:7.1f} ({s['mean']['std']:.1f})  n = {len(cell['per_seed'])}")
-else:
-    print(f"no sweep results at {sweep}: run the command above (README, 'Offline MuJoCo') to fill this cell")'''
+jobs = table.make_jobs([DATASET], list(table.ROWS), 5, root / "runs" / "table")
+cells = table.collect(jobs).get(DATASET, {})
+for row, cell in cells.items():
+    s = cell["summary"]
+    print(f"{row:>12}  CVaR_0.1 {s['cvar_0.1']['mean']:7.1f} ({s['cvar_0.1']['std']:.1f})  "
+          f"mean {s['mean']['mean']:7.1f} ({s['mean']['std']:.1f})  n = {len(cell['per_seed'])}")
+if not cells:
+    print(f"no sweep results under {root / 'runs' / 'table'}: run the command above (README, 'Offline MuJoCo')")'''
 
 TEXT = {
     "02": dict(dataset="halfcheetah-medium", steps=3000, title="Offline MuJoCo, medium data: O-RAAC against O-D4PG",
@@ -91,8 +91,8 @@ argues (eq. 9) that a risk-averse criterion is a distributionally robust one, wh
 where the critic is uncertain, so that optimising CVaR_0.1 can *help the mean* when data is not diverse.
 We check that on our own expert data.""",
                closing="""**Reading the numbers.** Compare the two agents' *means*, not only their CVaRs: the paper reports
-O-RAAC's mean on the expert datasets above O-D4PG's. On halfcheetah-expert our sweep agrees (2 seeds, default
-budget: O-RAAC_0.1 CVaR_0.1 598, mean 679; O-D4PG −98 and 314; the cell above prints the current numbers):
+O-RAAC's mean on the expert datasets above O-D4PG's. On halfcheetah-expert our sweep agrees (5 seeds, default
+budget: O-RAAC_0.1 CVaR_0.1 568, mean 638; O-D4PG −12 and 388; the cell above prints the current numbers):
 O-D4PG's mean-maximising actor leaves the narrow data and its critic is wrong there, while the CVaR actor
 stays where the critic's lower quantiles are high, which is also where the data is. One seed of a few
 minutes can still land anywhere; the README's 'Offline MuJoCo' section has the table, and says where our
