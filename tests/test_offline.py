@@ -113,13 +113,16 @@ def test_sweep_skips_finished_runs_and_takes_any_executor(small_hopper, tmp_path
 
 
 def test_lambda_sweep_jobs_and_figure(tmp_path):
-    jobs = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "VAE"], 2, tmp_path, lambdas=(0.1, 0.5))
+    jobs = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "VAE"], 2, tmp_path, lambdas=(0.1, 0.25, 0.5))
     folders = sorted(str(f.relative_to(tmp_path)) for _, _, f in jobs)
-    # λ runs get their own folders; the VAE has no λ, so it is run once per seed, not once per λ
+    # λ runs get their own folders, except hopper-medium's default λ = 0.25, which is Table 1's run itself;
+    # the VAE has no λ, so it is run once per seed, not once per λ
     assert folders == ["hopper-medium/O-RAAC_0.1/lam0.1/seed0", "hopper-medium/O-RAAC_0.1/lam0.1/seed1",
                        "hopper-medium/O-RAAC_0.1/lam0.5/seed0", "hopper-medium/O-RAAC_0.1/lam0.5/seed1",
+                       "hopper-medium/O-RAAC_0.1/seed0", "hopper-medium/O-RAAC_0.1/seed1",
                        "hopper-medium/VAE/seed0", "hopper-medium/VAE/seed1"]
-    assert [c.resolved()["lam"] for _, c, _ in jobs[:4]] == [0.1, 0.1, 0.5, 0.5]
+    assert [c.resolved()["lam"] for _, c, _ in jobs[:6]] == [0.1, 0.1, 0.25, 0.25, 0.5, 0.5]
+    assert table.job_dir(tmp_path, jobs[2][1], "O-RAAC_0.1") == tmp_path / "hopper-medium/O-RAAC_0.1/seed0"
     # the default λ of a dataset is the same run as that λ given explicitly (so a λ sweep can reuse the table's)
     default = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path)[0][1]
     explicit = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path, lambdas=(0.25,))[0][1]

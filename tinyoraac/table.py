@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -61,7 +62,9 @@ def distortion_rows(specs) -> list:
 
 
 def job_dir(out: Path, cfg: offline.OfflineConfig, row: str) -> Path:
-    lam = f"/lam{cfg.lam:g}" if cfg.lam is not None else ""
+    """``OUT/<dataset>/<row>[/lam<λ>]/seed<k>``; a λ equal to the dataset's default is Table 1's own run."""
+    default = cfg.lam is None or cfg.lam == dataclasses.replace(cfg, lam=None).resolved()["lam"]
+    lam = "" if default else f"/lam{cfg.lam:g}"
     return Path(out) / cfg.dataset / f"{row}{lam}" / f"seed{cfg.seed}"
 
 
