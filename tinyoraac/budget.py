@@ -22,7 +22,6 @@ Runtime scales with the steps; the estimate printed is ``runtime_s · B / steps`
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -49,18 +48,13 @@ def replay(evals: list, budget: int) -> dict:
     return {"selected": best, "last": seen[-1]}
 
 
-def load(out: Path, datasets=None, rows=ROWS) -> dict:
-    """``{dataset: {row: [results.json of each finished seed]}}`` under ``out/<dataset>/<row>/seed*/``."""
+def load(out: Path, datasets=None, rows=ROWS, seeds: int = 5) -> dict:
+    """``{dataset: {row: [results.json of each finished seed]}}``: ``table.load_runs`` of the sweep's own jobs."""
+    from . import table  # the sweep's folder layout and reader, not a copy of them
     out = Path(out)
     if not out.is_dir():
         raise TinyOraacError(f"no sweep folder {out}: run `python -m tinyoraac.table --out {out}` first")
-    runs: dict = {}
-    for ds in sorted(p.name for p in out.iterdir() if p.is_dir()):
-        if datasets and ds not in datasets:
-            continue
-        for row in rows:
-            for f in sorted((out / ds / row).glob("seed*/results.json")):
-                runs.setdefault(ds, {}).setdefault(row, []).append(json.loads(f.read_text()))
+    runs = table.load_runs(table.make_jobs(list(datasets or table.DATASETS), list(rows), seeds, out))
     if not runs:
         raise TinyOraacError(f"no finished runs of rows {list(rows)} under {out}")
     return runs
@@ -118,12 +112,13 @@ def main(argv=None) -> None:
     p.add_argument("--out", default="runs/table", help="the sweep folder of python -m tinyoraac.table")
     p.add_argument("--datasets", nargs="*", default=None)
     p.add_argument("--rows", nargs="*", default=list(ROWS))
+    p.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per (dataset, row), as the sweep's")
     p.add_argument("--budgets", type=int, nargs="*", default=[600, 1200, 1800, 3000, 4500, 6000])
     a = p.parse_args(argv)
     if any(B <= 0 for B in a.budgets):
         p.error("budgets must be positive numbers of gradient steps")
     try:
-        result = study(load(Path(a.out), a.datasets, a.rows), sorted(a.budgets))
+        result = study(load(Path(a.out), a.datasets, a.rows, a.seeds), sorted(a.budgets))
     except TinyOraacError as e:
         p.exit(2, f"error: {e}\n")
     text = markdown(result)
