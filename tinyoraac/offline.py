@@ -68,10 +68,15 @@ class OfflineConfig:
             except TypeError as e:
                 raise TinyOraacError(f"a setting in {sorted(self.agent)} is not one of {self.algo}'s: {e}") from None
 
+    @property
+    def default_lam(self) -> float:
+        """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25."""
+        return 0.5 if self.dataset == "halfcheetah-medium" else 0.25
+
     def resolved(self) -> dict:
         """Every setting of the run, with the defaults filled in (what results.json records)."""
         steps = self.steps or BUDGETS[self.preset]["steps"]
-        lam = self.lam if self.lam is not None else (0.5 if self.dataset == "halfcheetah-medium" else 0.25)
+        lam = self.lam if self.lam is not None else self.default_lam
         return {**dataclasses.asdict(self), "steps": steps, "lam": lam,
                 "eval_every": self.eval_every or max(1, steps // 20)}
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
-import dataclasses
 import json
 import multiprocessing
 import os
@@ -63,8 +62,7 @@ def distortion_rows(specs) -> list:
 
 def job_dir(out: Path, cfg: offline.OfflineConfig, row: str) -> Path:
     """``OUT/<dataset>/<row>[/lam<λ>]/seed<k>``; a λ equal to the dataset's default is Table 1's own run."""
-    default = cfg.lam is None or cfg.lam == dataclasses.replace(cfg, lam=None).resolved()["lam"]
-    lam = "" if default else f"/lam{cfg.lam:g}"
+    lam = "" if cfg.lam is None or cfg.lam == cfg.default_lam else f"/lam{cfg.lam:g}"
     return Path(out) / cfg.dataset / f"{row}{lam}" / f"seed{cfg.seed}"
 
 
