@@ -134,6 +134,36 @@ def test_lambda_sweep_jobs_and_figure(tmp_path):
     assert (tmp_path / "lam.png").stat().st_size > 5_000
 
 
+def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, monkeypatch):
+    monkeypatch.setattr(offline.data, "load", lambda *a, **k: small_hopper)
+    tiny = dict(steps=20, eval_every=10, eval_episodes=2, final_episodes=2, data_size=20_000)
+    base = table.make_jobs(["hopper-medium"], ["O-D4PG"], 1, tmp_path, **tiny)
+    sized = table.make_jobs(["hopper-medium"], ["O-D4PG"], 1, tmp_path, lambdas=(0.1,),
+                            agent={"batch_size": 16, "actor_hidden": [8, 8]}, **tiny)
+    assert base[0][2] == tmp_path / "hopper-medium/O-D4PG/seed0"
+    assert sized[0][2] == tmp_path / "hopper-medium/O-D4PG/lam0.1/actor_hidden8-8/batch_size16/seed0"
+    table.sweep(base + sized, workers=1, log=lambda *_: None)
+    res = json.loads((sized[0][2] / "results.json").read_text())
+    assert res["config"]["agent"] == {"batch_size": 16, "actor_hidden": [8, 8]}
+    assert json.loads((base[0][2] / "results.json").read_text())["config"]["agent"] == {}   # untouched
+    assert set(table.collect(base + sized)["hopper-medium"]) == {
+        "O-D4PG", "O-D4PG λ=0.1 actor_hidden=8-8 batch_size=16"}
+
+
+def test_table_cli_refuses_an_unknown_agent_setting(tmp_path):
+    env = {"TINYORAAC_CACHE": str(tmp_path), "OPENBLAS_NUM_THREADS": "1", "PATH": ""}
+    out = subprocess.run([sys.executable, "-m", "tinyoraac.table", "--report-only", "--rows", "O-D4PG",
+                          "--set", "batch_sise=64", "--out", str(tmp_path / "t")],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode != 0 and "batch_sise" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_importing_the_sweep_pins_blas_to_one_thread():
+    code = "import os, tinyoraac.table; print(os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={"PATH": ""}, timeout=120)
+    assert out.stdout.split() == ["1", "1"], out.stderr       # --workers 1 runs in this process: one thread too
+
+
 def test_unknown_row_is_refused(tmp_path):
     with pytest.raises(TinyOraacError, match="O-RAAC_0.1"):
         table.make_jobs(["hopper-medium"], ["BCQ"], 1, tmp_path)

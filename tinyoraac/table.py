@@ -15,17 +15,21 @@ Duration as mean (std) over seeds per dataset block, each beside the paper's fig
 """
 from __future__ import annotations
 
-import argparse
-import concurrent.futures as cf
-import json
-import multiprocessing
 import os
-from pathlib import Path
 
-from . import offline
-from .envs.mujoco import DATASETS
-from .metrics import mean_std
-from .utils import TinyOraacError, atomic_write, write_json
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one BLAS thread per run, --workers 1 included (before NumPy is imported)
+
+import argparse  # noqa: E402
+import concurrent.futures as cf  # noqa: E402
+import json  # noqa: E402
+import multiprocessing  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from . import offline  # noqa: E402
+from .envs.mujoco import DATASETS  # noqa: E402
+from .metrics import mean_std  # noqa: E402
+from .utils import TinyOraacError, atomic_write, parse_settings, write_json  # noqa: E402
 
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())["table1_offline_mujoco"]
 METRICS = ("cvar_0.1", "mean", "duration")
@@ -60,10 +64,26 @@ def distortion_rows(specs) -> list:
     return names
 
 
+def _value(v) -> str:
+    """A setting's value as a folder-name and row-name part: 64, 0.001, 32-32 (a list), cvar:0.1."""
+    return "-".join(_value(x) for x in v) if isinstance(v, (list, tuple)) else f"{v:g}" if isinstance(v, float) \
+        else str(v)
+
+
 def job_dir(out: Path, cfg: offline.OfflineConfig, row: str) -> Path:
-    """``OUT/<dataset>/<row>[/lam<λ>]/seed<k>``; a λ equal to the dataset's default is Table 1's own run."""
+    """``OUT/<dataset>/<row>[/lam<λ>][/<key><value>...]/seed<k>``.
+
+    A λ equal to the dataset's default is Table 1's own run; each ``--set`` agent setting adds a folder, so a
+    sweep of a setting never touches the runs of another."""
     lam = "" if cfg.lam is None or cfg.lam == cfg.default_lam else f"/lam{cfg.lam:g}"
-    return Path(out) / cfg.dataset / f"{row}{lam}" / f"seed{cfg.seed}"
+    sets = "".join(f"/{k}{_value(v)}" for k, v in sorted(cfg.agent.items()))
+    return Path(out) / cfg.dataset / f"{row}{lam}{sets}" / f"seed{cfg.seed}"
+
+
+def row_key(row: str, cfg: offline.OfflineConfig) -> str:
+    """The table row of a job: ``ROW``, ``ROW λ=x`` for a λ run, plus `` key=value`` per agent setting."""
+    return row + ("" if cfg.lam is None else f" λ={cfg.lam:g}") + "".join(
+        f" {k}={_value(v)}" for k, v in sorted(cfg.agent.items()))
 
 
 def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
@@ -129,13 +149,13 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
 
 
 def finished(jobs: list):
-    """``(row key, cfg, results.json)`` of each finished job; λ runs are keyed ``"ROW λ=x"``."""
+    """``(row key, cfg, results.json)`` of each finished job, keyed by ``row_key``."""
     for row, cfg, folder in jobs:
         try:
             res = json.loads((folder / "results.json").read_text())
         except OSError:
             continue
-        yield (row if cfg.lam is None else f"{row} λ={cfg.lam:g}"), cfg, res
+        yield row_key(row, cfg), cfg, res
 
 
 def load_runs(jobs: list) -> dict:
@@ -213,15 +233,19 @@ def main(argv=None) -> None:
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--final-episodes", type=int, default=100)
     p.add_argument("--data-size", type=int, default=offline.data.DEFAULT_SIZE)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="agent",
+                   help="an agent setting for every run, e.g. --set batch_size=64 --set actor_hidden=[32,32] "
+                        "(repeatable; the runs go to their own folders)")
     p.add_argument("--out", default="runs/table", help="output folder")
     p.add_argument("--no-figures", action="store_true", help="write the table only")
     p.add_argument("--report-only", action="store_true", help="run nothing: the table of the runs finished so far")
     a = p.parse_args(argv)
     try:
         rows = list(dict.fromkeys(a.rows + distortion_rows(a.distortion)))
+        agent = parse_settings(a.agent, "a field of tinyoraac.oraac.Config (or of the row's algorithm)")
         jobs = make_jobs(a.datasets, rows, a.seeds, Path(a.out), lambdas=a.lambdas or (None,), steps=a.steps,
                          preset=a.preset, eval_every=a.eval_every, eval_episodes=a.eval_episodes, final_episodes=a.final_episodes,
-                         data_size=a.data_size)
+                         data_size=a.data_size, **({"agent": agent} if agent else {}))
         if not a.report_only:
             for name in a.datasets:  # make missing datasets once, here, rather than in every worker at once
                 offline.data.load(name, size=a.data_size)
