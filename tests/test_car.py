@@ -149,3 +149,25 @@ def test_cli_set_rejects_bad_overrides_by_name(item, words, capsys):
         car.main(["--quick", "--set", item])
     err = capsys.readouterr().err
     assert all(w in err for w in words), err
+
+
+def test_critic_probe_targets_match_the_exact_returns():
+    """benchmarks/car_critic_probe.py: its n-step targets are the car's; with n = 400 they are the full return."""
+    import importlib.util
+    from pathlib import Path
+    from tinyoraac import car_exact
+    path = Path(__file__).parents[1] / "benchmarks" / "car_critic_probe.py"
+    spec = importlib.util.spec_from_file_location("car_critic_probe", path)
+    probe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probe)
+    rng = np.random.default_rng(3)
+    full, one = probe.transitions(np.random.default_rng(3), 40, 400), probe.transitions(rng, 40, 1)
+    x, v = full["s"][:, 0] * probe.S_STD[0] + probe.S_MEAN[0], full["s"][:, 1] * probe.S_STD[1] + probe.S_MEAN[1]
+    for i in range(40):   # the Monte-Carlo target = car_exact's own path of (first action, then coasting)
+        base, weights, T = car_exact.path(probe.coast, float(x[i]), float(v[i]), first=float(full["a"][i, 0]))
+        assert full["base"][i] == pytest.approx(base, abs=1e-3) and full["fined"][i] == pytest.approx(weights)
+        assert full["disc"][i] == (0.0 if T < 400 else pytest.approx(0.99 ** 400))   # goal: no bootstrap
+    assert np.all((one["disc"] == 0.99) | (one["disc"] == 0.0))      # 1 step: γ, or 0 at the goal
+    assert np.allclose(one["base"][one["disc"] > 0], -10.0)
+    rows = probe.report(probe.train(rng, one, updates=3))
+    assert rows[0.95]["exact_cvar"] - rows[1.05]["exact_cvar"] == pytest.approx(150, abs=1)
