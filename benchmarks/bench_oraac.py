@@ -1,6 +1,7 @@
 """Milliseconds per O-RAAC training iteration (Algorithm 1, all three networks), against the FLOP limit.
 
-    python benchmarks/bench_oraac.py            # all three sizes, 1 and 2 BLAS threads
+    python benchmarks/bench_oraac.py            # all sizes, 1 and 2 BLAS threads
+    python benchmarks/bench_oraac.py --sizes cpu cpu-b64 cpu-half cpu-half-b64 --threads 1   # the size study
     python benchmarks/bench_oraac.py --quick    # fewer iterations
 
 Each (size, threads) pair runs in a fresh subprocess, because BLAS reads its thread count at import. For
@@ -21,7 +22,13 @@ import time
 
 SIZES = {"paper": "paper (critic 256, actor 400-300-300, VAE 750-750, B=256)",
          "authors-hopper": "authors' hopper (critic 128, B=128)",
-         "cpu": "CPU default (critic 64, actor 64-64, VAE 256-256, B=256)"}
+         "cpu": "CPU default (critic 64, actor 64-64, VAE 256-256, B=256)",
+         "cpu-b64": "CPU default, B=64",
+         "cpu-half": "half nets (critic 32, actor 32-32, VAE 128-128, B=256)",
+         "cpu-half-b64": "half nets, B=64"}
+# the size study's settings (README "CPU budget"): oraac.Config overrides of the "cpu" preset
+HALF = dict(critic_width=32, actor_hidden=(32, 32), vae_hidden=(128, 128))
+VARIANTS = {"cpu-b64": dict(batch_size=64), "cpu-half": HALF, "cpu-half-b64": dict(HALF, batch_size=64)}
 
 
 def worker(size: str, iters: int) -> dict:
@@ -36,7 +43,7 @@ def worker(size: str, iters: int) -> dict:
     data = {"observations": rng.normal(size=(T, S)).astype("f4"), "actions": rng.uniform(-1, 1, (T, A)).astype("f4"),
             "rewards": rng.normal(size=T).astype("f4"), "next_observations": rng.normal(size=(T, S)).astype("f4"),
             "terminals": np.zeros(T, bool)}
-    cfg = oraac.Config.preset(size, "oraac")
+    cfg = oraac.Config.preset("cpu", "oraac", **VARIANTS[size]) if size in VARIANTS else oraac.Config.preset(size)
     if subprocess.os.environ.get("BENCH_CHECK"):  # a tiny run, to check the script works (tests)
         cfg = oraac.Config.preset("cpu", "oraac", batch_size=16, critic_width=8, actor_hidden=(8,), vae_hidden=(8,))
     state = oraac.init(cfg, S, A, -1.0, 1.0, rng)
@@ -81,6 +88,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer iterations per block")
     ap.add_argument("--sizes", nargs="*", default=list(SIZES), choices=list(SIZES))
+    ap.add_argument("--threads", type=int, nargs="*", default=[1, 2], help="BLAS thread counts to time")
     ap.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -92,7 +100,7 @@ def main() -> None:
           f"{os.environ.get('TINYORAAC_MALLOC') != 'default'} (TINYORAAC_MALLOC=default to compare)")
     print(f"{'size':<62} {'threads':>7} {'ms/iter':>8} {'GFLOP':>6} {'GFLOP/s peak':>12} {'limit ms':>8} {'x limit':>7}")
     for size in args.sizes:
-        for threads in (1, 2):
+        for threads in args.threads:
             env = {**os.environ, **{k: str(threads) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
                                                                "MKL_NUM_THREADS")}}
             out = subprocess.run([sys.executable, __file__, "--worker", size, str(iters)], env=env,
