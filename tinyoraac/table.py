@@ -3,6 +3,7 @@
     python -m tinyoraac.table                                   # all six datasets, all rows, 5 seeds
     python -m tinyoraac.table --datasets hopper-medium --rows O-RAAC_0.1 O-D4PG --seeds 3 --steps 5000
     python -m tinyoraac.table --lambdas 0.05 0.1 0.25 0.5 1.0 --rows O-RAAC_0.1     # the λ ablation
+    python -m tinyoraac.table --rows O-RAAC_0.1 O-D4PG --set batch_size=64        # an agent setting, own folders
 
 The sweep is a list of independent jobs (one ``offline.OfflineConfig`` each) handed to a
 ``concurrent.futures`` executor: the local default is a process pool with one BLAS thread per worker;
@@ -65,9 +66,9 @@ def distortion_rows(specs) -> list:
 
 
 def _value(v) -> str:
-    """A setting's value as a folder-name and row-name part: 64, 0.001, 32-32 (a list), cvar:0.1."""
+    """A setting's value as a folder-name and row-name part: 64, 0.001, 32-32 (a list), cvar:0.1 (no "/")."""
     return "-".join(_value(x) for x in v) if isinstance(v, (list, tuple)) else f"{v:g}" if isinstance(v, float) \
-        else str(v)
+        else str(v).replace("/", "_")
 
 
 def job_dir(out: Path, cfg: offline.OfflineConfig, row: str) -> Path:
