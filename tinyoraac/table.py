@@ -246,7 +246,7 @@ def main(argv=None) -> None:
         agent = parse_settings(a.agent, "a field of tinyoraac.oraac.Config (or of the row's algorithm)")
         jobs = make_jobs(a.datasets, rows, a.seeds, Path(a.out), lambdas=a.lambdas or (None,), steps=a.steps,
                          preset=a.preset, eval_every=a.eval_every, eval_episodes=a.eval_episodes, final_episodes=a.final_episodes,
-                         data_size=a.data_size, **({"agent": agent} if agent else {}))
+                         data_size=a.data_size, agent=agent)
         if not a.report_only:
             for name in a.datasets:  # make missing datasets once, here, rather than in every worker at once
                 offline.data.load(name, size=a.data_size)
