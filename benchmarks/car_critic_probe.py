@@ -26,7 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from autograd import grad  # noqa: E402
 
-from tinyoraac import car_exact, critic, nn  # noqa: E402
+from tinyoraac import car_exact, critic, metrics, nn  # noqa: E402
 from tinyoraac.car import S_MEAN, S_STD  # noqa: E402
 from tinyoraac.envs import car as car_env  # noqa: E402
 
@@ -85,8 +85,8 @@ def report(params, x: float = 0.6) -> dict:
         s = ((np.array([[x, v]]) - S_MEAN) / S_STD).astype(np.float32)
         z = critic.critic(params, s, np.zeros((1, 1), np.float32), tau)[0] / SCALE   # (64,) reward units
         ex = car_exact.stats(coast, x, v, first=0.0, gamma=GAMMA)
-        cvar = (z[:6].sum() + 0.4 * z[6]) / 6.4                           # levels below τ = 0.1 (6.4 of 64)
-        rows[v] = {"mean": z.mean(), "cvar": cvar, "exact_mean": ex["mean"], "exact_cvar": ex["cvar"]}
+        rows[v] = {"mean": z.mean(), "cvar": metrics.cvar(z, 0.1),       # 64 equal-weight quantiles: Acerbi
+                   "exact_mean": ex["mean"], "exact_cvar": ex["cvar"]}
     return rows
 
 
