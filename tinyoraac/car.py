@@ -15,10 +15,9 @@ time points s_0..s_T, i.e. T + 1 for an episode of T steps (full throttle: 13 an
 """
 from __future__ import annotations
 
-import os
+from . import one_blas_thread
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # one BLAS thread per process (before NumPy is imported)
+one_blas_thread()  # one BLAS thread per process (before NumPy is imported)
 
 import argparse  # noqa: E402
 import concurrent.futures as cf  # noqa: E402

@@ -16,15 +16,15 @@ Duration as mean (std) over seeds per dataset block, each beside the paper's fig
 """
 from __future__ import annotations
 
-import os
+from . import one_blas_thread
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # one BLAS thread per run, --workers 1 included (before NumPy is imported)
+one_blas_thread()  # one BLAS thread per run, --workers 1 included (before NumPy is imported)
 
 import argparse  # noqa: E402
 import concurrent.futures as cf  # noqa: E402
 import json  # noqa: E402
 import multiprocessing  # noqa: E402
+import os  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from . import offline  # noqa: E402
@@ -134,8 +134,7 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
         for i, job in enumerate(todo):
             log(f"[{i + 1}/{len(todo)}] {_run_job(job)}")
     elif todo:
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ[var] = "1"  # inherited by the spawned workers before they import NumPy
+        one_blas_thread(force=True)  # inherited by the spawned workers before they import NumPy
         own = executor is None
         ex = executor or cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
                                                 initializer=_die_with_parent, initargs=(os.getpid(),))
