@@ -62,3 +62,44 @@ def test_cvar_of_a_two_point_distribution():
 def test_too_many_fines_is_a_clear_error():
     with pytest.raises(TinyOraacError, match="fined steps"):
         ce.distribution(0.0, np.ones(30))
+
+
+def test_policy_families_by_hand():
+    # hold(1) is the saturating policy; constant(1) is full throttle
+    assert ce.stats(ce.hold(1.0), gamma=1.0) == ce.stats(ce.saturate, gamma=1.0)
+    assert ce.stats(ce.constant(1.0), gamma=1.0) == ce.stats(ce.full_throttle, gamma=1.0)
+    # constant throttle 0.6: x_t = 0.003 t², goal at t = ⌈√833.3⌉ = 29; v_t = 0.06 t > 1 from t = 17,
+    # so s_17..s_28 are fined: 12 Bernoullis (v is tested before each step)
+    s = ce.stats(ce.constant(0.6), gamma=1.0)
+    assert (s["T"], s["fined"]) == (29, 12)
+    assert s["mean"] == pytest.approx(-290 + 370 - 25 * 12 * 0.2)
+    fam = ce.families(gamma=1.0)
+    assert fam["hold"][1.0]["cvar"] == 70.0 and fam["hold"][1.1]["fined"] > 0
+
+
+def test_exact_action_value_is_a_step_function_of_the_action():
+    # Z^π(s, a) depends on a only through integers (arrival step, fined steps): ∂/∂a = 0 almost everywhere.
+    # At (0.5, 0.95) under the saturating policy: a ≤ 0.5 keeps v' ≤ 1 (no fine), a > 0.5 crosses the limit
+    # for one step (one Bernoulli(0.2) fine of 25: CVaR_0.1 falls by the whole fine, discounted once).
+    actions = np.linspace(-1, 1, 201)
+    prof = ce.action_profile(ce.saturate, 0.5, 0.95, actions, gamma=1.0)
+    assert len(np.unique(prof.round(6))) <= 4
+    assert np.mean(np.diff(prof) == 0) > 0.95
+    below, above = prof[actions <= 0.5].max(), prof[actions > 0.55].max()
+    assert below - above == pytest.approx(25.0, abs=10.0 + 1e-9)
+
+
+def test_the_saturating_policy_is_a_fixed_point_for_the_mean_too():
+    # what separates RAAC from D4PG in Table 2 is not the fixed points of exact per-state improvement
+    assert max(r["gain"] for r in ce.improvement(ce.saturate, np.linspace(-1, 1, 5), key="mean")) < 1e-9
+    rows = ce.improvement(ce.full_throttle, np.array([0.0, 0.5, 1.0]), key="mean")
+    better = {round(r["v"], 2): r["gain"] for r in rows if r["gain"] > 1e-6}
+    assert set(better) == {0.9, 1.0} and all(0 < g < 8.0 for g in better.values())   # one fine's mean is 5
+
+
+def test_cli_prints_both_objectives_and_the_families(capsys):
+    ce.main([])
+    out = capsys.readouterr().out
+    assert out.count("0 of 30 states improve") == 2            # saturating policy: CVaR and mean
+    assert out.count("2 of 23 states improve") == 2            # full throttle: CVaR and mean
+    assert "constant(c)" in out and "hold(c)" in out and "3 distinct CVaR values" in out

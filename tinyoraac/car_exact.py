@@ -17,8 +17,9 @@ is a fixed point of per-state CVaR improvement, e.g.
     python -m tinyoraac.car_exact            # full throttle and the speed-saturating policy, γ = 0.99
 
 prints that under full throttle coasting (a = 0) at v = 0.9 and v = 1.0 beats accelerating by about 8 in
-discounted CVaR_0.1, so full throttle is *not* a fixed point of exact per-state improvement, while the
-saturating policy is one.
+discounted CVaR_0.1 (and by about 5 in the mean), so full throttle is *not* a fixed point of exact per-state
+improvement, while the saturating policy is one, for the CVaR *and* the mean. It then prints the exact mean and
+CVaR of two policy families (``families``) and shows that Z^π(s, a) is a step function of a (``action_profile``).
 """
 from __future__ import annotations
 
@@ -41,6 +42,16 @@ def full_throttle(x: float, v: float) -> float:
 def saturate(x: float, v: float) -> float:
     """Accelerate to v = 1 and hold it: the CVaR-optimal policy the paper's RAAC learns."""
     return float(np.clip((SPEED_LIMIT - v) / 0.1, -1.0, 1.0))
+
+
+def constant(c: float) -> Policy:
+    """a ≡ c: constant throttle (c = 1 is full throttle)."""
+    return lambda x, v: float(c)
+
+
+def hold(c: float) -> Policy:
+    """Accelerate to speed c and hold it: a = clip((c − v)/Δt-units, −1, 1); ``hold(1.0)`` is ``saturate``."""
+    return lambda x, v: float(np.clip((c - v) / 0.1, -1.0, 1.0))
 
 
 def path(policy: Policy, x: float = 0.0, v: float = 0.0, first=None, gamma: float = 0.99, t0: int = 0):
@@ -94,19 +105,41 @@ def stats(policy: Policy, x=0.0, v=0.0, first=None, gamma=0.99, alpha=0.1, t0=0)
             "fined": int(weights.size)}
 
 
-def improvement(policy: Policy, actions=np.linspace(-1, 1, 21), gamma: float = 0.99, alpha: float = 0.1):
-    """Per-state greedy CVaR_α step along the policy's trajectory from rest: one row per visited state."""
+def improvement(policy: Policy, actions=np.linspace(-1, 1, 21), gamma: float = 0.99, alpha: float = 0.1,
+                key: str = "cvar"):
+    """Per-state greedy step along the policy's trajectory from rest, on ``key`` ("cvar": CVaR_α, RAAC's actor;
+    "mean": D4PG's): one row per visited state."""
     rows, x, v = [], 0.0, 0.0
     for t in range(MAX_STEPS):
         a_pi = policy(x, v)
-        here = stats(policy, x, v, None, gamma, alpha, t)["cvar"]
-        cv = np.array([stats(policy, x, v, float(a), gamma, alpha, t)["cvar"] for a in actions])   # (n_a,)
-        rows.append({"t": t, "x": x, "v": v, "a": a_pi, "cvar": here, "best_a": float(actions[cv.argmax()]),
-                     "best_cvar": float(cv.max()), "gain": float(cv.max() - here)})
+        here = stats(policy, x, v, None, gamma, alpha, t)[key]
+        cv = np.array([stats(policy, x, v, float(a), gamma, alpha, t)[key] for a in actions])   # (n_a,)
+        rows.append({"t": t, "x": x, "v": v, "a": a_pi, "value": here, "best_a": float(actions[cv.argmax()]),
+                     "best_value": float(cv.max()), "gain": float(cv.max() - here)})
         x, v = dynamics(x, v, a_pi)
         if x >= GOAL:
             break
     return rows
+
+
+def families(gamma: float = 0.99, alpha: float = 0.1, grid=(0.3, 0.5, 0.7, 0.9, 1.0)) -> dict:
+    """Exact mean and CVaR_α from rest of two one-parameter policy families, {"constant": {c: stats}, "hold": ...}.
+
+    The paths a gradient-following actor can take from the coasting start: raising the throttle everywhere
+    (``constant(c)``) or raising a held speed (``hold(c)``); ``hold`` also takes speeds above the limit."""
+    return {"constant": {c: stats(constant(c), gamma=gamma, alpha=alpha) for c in grid},
+            "hold": {c: stats(hold(c), gamma=gamma, alpha=alpha) for c in (*grid, 1.1, 1.2)}}
+
+
+def action_profile(policy: Policy, x: float, v: float, actions=np.linspace(-1, 1, 201), gamma: float = 0.99,
+                   alpha: float = 0.1) -> np.ndarray:
+    """Exact CVaR_α of Z^π(s, a) (first a, then π) over a grid of actions: (n_a,).
+
+    The return depends on the first action only through *when* the goal is reached and *which* steps are
+    fined, both integers, so this is a step function of a: its derivative, the deterministic policy gradient's
+    ∂Z/∂a, is 0 almost everywhere. An actor following a learned critic's ∂Z/∂a moves only because the critic
+    smooths these steps."""
+    return np.array([stats(policy, x, v, float(a), gamma, alpha)["cvar"] for a in actions])
 
 
 def main(argv=None) -> None:
@@ -119,12 +152,20 @@ def main(argv=None) -> None:
             s = stats(pi, gamma=g, alpha=args.alpha)
             print(f"{name:18s} γ={g:<5g} T={s['T']:3d} fined={s['fined']:2d} "
                   f"mean={s['mean']:7.1f} CVaR_{args.alpha:g}={s['cvar']:7.1f}")
-        rows = improvement(pi, gamma=args.gamma, alpha=args.alpha)
-        better = [r for r in rows if r["gain"] > 1e-6]
-        print(f"  per-state CVaR improvement (γ={args.gamma:g}): {len(better)} of {len(rows)} states improve")
-        for r in better:
-            print(f"    t={r['t']:2d} x={r['x']:.2f} v={r['v']:.2f}: a={r['a']:+.2f} gives {r['cvar']:7.2f}, "
-                  f"a={r['best_a']:+.2f} gives {r['best_cvar']:7.2f} (+{r['gain']:.2f})")
+        for key, name in (("cvar", "CVaR"), ("mean", "mean")):
+            rows = improvement(pi, gamma=args.gamma, alpha=args.alpha, key=key)
+            better = [r for r in rows if r["gain"] > 1e-6]
+            print(f"  per-state {name} improvement (γ={args.gamma:g}): {len(better)} of {len(rows)} states improve")
+            for r in better:
+                print(f"    t={r['t']:2d} x={r['x']:.2f} v={r['v']:.2f}: a={r['a']:+.2f} gives {r['value']:7.2f}, "
+                      f"a={r['best_a']:+.2f} gives {r['best_value']:7.2f} (+{r['gain']:.2f})")
+    fam = families(args.gamma, args.alpha)
+    for name, rows in fam.items():
+        print(f"{name + '(c)':12s} γ={args.gamma:g} " + "  ".join(
+            f"c={c:g}: {r['mean']:6.1f}/{r['cvar']:6.1f}" for c, r in rows.items()) + "   (mean/CVaR)")
+    prof = action_profile(saturate, 0.5, 0.95, gamma=args.gamma, alpha=args.alpha)
+    print(f"Z(s=(0.5, 0.95), a) under saturate, 201 actions in [-1, 1]: {len(np.unique(prof.round(6)))} distinct "
+          f"CVaR values, ∂/∂a = 0 at {np.mean(np.diff(prof) == 0):.0%} of the grid")
 
 
 if __name__ == "__main__":
