@@ -121,8 +121,37 @@ def test_cli_quick_writes_results_json_and_figures(tmp_path, capsys):
         assert entry["summary"]["total_steps"]["mean"] >= 2
     for png in ("car_trajs.png", "returns.png", "quantiles.png"):
         assert (tmp_path / png).stat().st_size > 10_000
+    assert "traces" not in res and not (tmp_path / "policy_trace.png").exists()   # off by default
     out = capsys.readouterr().out
     assert "CVaR_0.1" in out and "79.8 (2)" in out                # the paper's D4PG mean beside ours
+
+
+def test_trace_of_full_throttle_by_hand():
+    t = car.trace(lambda s: np.ones(np.shape(s)[:-1] + (1,), np.float32))
+    assert (t["total_steps"], t["risky_steps"], t["reached"]) == (24, 13, True)   # Table 2's D4PG counts
+    assert t["policy"] == [1.0] * len(car.TRACE_V)
+
+
+def test_cli_trace_records_the_policy_during_training(tmp_path):
+    assert car.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path),
+                     "--trace-every", "100"]) == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    tr = res["traces"]
+    assert tr["x"] == 1.0 and len(tr["v"]) == len(car.TRACE_V)
+    rows = tr["algorithms"]["D4PG"]["0"]
+    assert [r["env_step"] for r in rows] == [100, 200, 300, 400]
+    assert all(len(r["policy"]) == len(tr["v"]) and all(-1 <= a <= 1 for a in r["policy"]) for r in rows)
+    # during the 200 warm-up steps the zero-initialised actor is untouched: it coasts and never leaves rest
+    assert rows[1]["policy"] == [0.0] * len(tr["v"]) and rows[1]["total_steps"] == 401 and not rows[1]["reached"]
+    # the last trace is the final policy: its greedy episode has the evaluation's length (deterministic dynamics)
+    assert rows[-1]["total_steps"] == res["algorithms"]["D4PG"]["per_seed"][0]["total_steps"]
+    assert (tmp_path / "policy_trace.png").stat().st_size > 10_000
+    # tracing draws nothing from the run's generator: the same run untraced ends with the same numbers
+    assert car.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path / "plain")]) == 0
+    plain = json.loads((tmp_path / "plain" / "results.json").read_text())
+    assert plain["algorithms"]["D4PG"]["per_seed"][0] == {**res["algorithms"]["D4PG"]["per_seed"][0],
+                                                          "train_seconds": plain["algorithms"]["D4PG"]
+                                                          ["per_seed"][0]["train_seconds"]}
 
 
 def test_cli_rejects_unknown_algorithm_with_the_valid_ones(capsys):

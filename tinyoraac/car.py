@@ -2,7 +2,9 @@
 
 Trains each algorithm on several seeds with ``tinyoraac.online.train``, evaluates every final (deterministic)
 policy on ``eval_episodes`` episodes with ``tinyoraac.evaluate``, and prints CVaR_0.1, Mean, Risky Steps and
-Total Steps as mean (std) over seeds beside the paper's. Writes ``OUT/results.json`` and three figures.
+Total Steps as mean (std) over seeds beside the paper's. Writes ``OUT/results.json`` and three figures;
+``--trace-every N`` also records, every N environment steps, each run's policy a(x = 1, v) and its greedy
+episode (``trace``), and plots them against training time (``policy_trace.png``).
 
 Columns, as in the paper (see ``envs/car.py`` for the conventions that reproduce them): CVaR_0.1 and Mean of the
 undiscounted episode return; Risky Steps = time points of the trajectory s_0..s_T with v > 1; Total Steps =
@@ -12,6 +14,7 @@ time points s_0..s_T, i.e. T + 1 for an episode of T steps (full throttle: 13 an
     python -m tinyoraac.car --quick                # a smoke test in seconds (numbers meaningless)
     python -m tinyoraac.car --algos raac --distortion wang:-0.75 --seeds 0 1
     python -m tinyoraac.car --distortion my_risk.py:my_beta      # your distortion, for RAAC
+    python -m tinyoraac.car --algos raac d4pg --trace-every 250   # how the policies change while training
 """
 from __future__ import annotations
 
@@ -41,6 +44,7 @@ METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
 S_MEAN = np.array([1.25, 1.0], np.float32)   # fixed state scales: x ∈ [0, 2.6], v ∈ [0, 2.3]
 S_STD = np.array([1.25, 1.0], np.float32)
 TAU = np.linspace(0.005, 0.995, 100, dtype=np.float32)  # levels of the quantile-function figure
+TRACE_X, TRACE_V = 1.0, np.linspace(0.0, 1.6, 17)       # the policy trace records a(x = 1, v) on this v grid
 
 
 @dataclass
@@ -57,6 +61,7 @@ class CarConfig:
     online: dict = field(default_factory=dict)  # overrides of online.OnlineConfig fields (e.g. {"noise": 0.3})
     checkpoint_every: int = 1000                # save each run every this many steps in OUT/checkpoints (0: never)
     resume: bool = False                        # continue the runs saved in OUT/checkpoints (same settings)
+    trace_every: int = 0                        # every this many steps record the policy (``trace``; 0: never)
 
     QUICK = dict(seeds=(0,), env_steps=400, warmup=200, eval_episodes=20)
 
@@ -64,7 +69,7 @@ class CarConfig:
         """The OnlineConfig of one (algorithm, seed) run."""
         return online.OnlineConfig(algo=algo, seed=int(seed), env_steps=self.env_steps, warmup=self.warmup,
                                    warmup_low=0.0, warmup_high=1.0, distortion=self.distortion,
-                                   **self.online)
+                                   **{"eval_every": self.trace_every, **self.online})
 
     def check(self) -> None:
         bad = [a for a in self.algos if a not in online.ALGOS]
@@ -76,13 +81,28 @@ class CarConfig:
         self.run_config(self.algos[0], self.seeds[0])  # validates the online fields
 
 
+def trace(act) -> dict:
+    """How a policy looks during training (``--trace-every``): a(x = 1, v) on ``TRACE_V`` and one greedy episode
+    from rest (the dynamics are deterministic, so its steps and risky steps are the policy's; Table 2's counts)."""
+    env = car_env.make()
+    obs, _ = env.reset(seed=0)
+    steps, risky, ret, done = 1, 0, 0.0, False
+    while not done:
+        obs, r, term, trunc, info = env.step(act(obs))
+        steps, risky, ret, done = steps + 1, risky + int(info["risky"]), ret + r, term or trunc
+    grid = np.stack([np.full_like(TRACE_V, TRACE_X), TRACE_V], -1).astype(np.float32)      # (n_v, 2)
+    return {"policy": [round(float(a), 4) for a in np.asarray(act(grid)).reshape(-1)], "total_steps": steps,
+            "risky_steps": risky, "return": ret, "reached": bool(term)}
+
+
 def run_one(cfg: CarConfig, algo: str, seed: int, progress: bool = False) -> dict:
     """Train one agent, evaluate its final policy; plain data only (it crosses process boundaries)."""
     rc = cfg.run_config(algo, seed)
     t0 = time.time()
     folder = Path(cfg.out) / "checkpoints" / f"{algo}-seed{seed}" if cfg.checkpoint_every else None
     hist = online.train(rc, car_env.make, S_MEAN, S_STD, progress=progress, desc=f"{NAMES[algo]} seed {seed}",
-                        checkpoint_dir=folder, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume)
+                        checkpoint_dir=folder, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume,
+                        evaluate=trace if cfg.trace_every else None)
     train_s = time.time() - t0
     pi = online.act_fn(hist)
     res = evaluate.evaluate(car_env.make, pi, cfg.eval_episodes, seed=1_000_000 + 10_000 * int(seed),
@@ -94,7 +114,7 @@ def run_one(cfg: CarConfig, algo: str, seed: int, progress: bool = False) -> dic
                 "updates": hist["state"].step}
     return {"algo": algo, "seed": int(seed), "per_seed": per_seed, "returns": res["returns"],
             "discounted": res["discounted"], "quantiles": z, "obs": res["obs"][0, :L + 1],
-            "actions": res["actions"][0, :L]}
+            "actions": res["actions"][0, :L], "trace": hist["evals"]}
 
 
 def _metrics(res: dict) -> dict:
@@ -151,12 +171,16 @@ def format_table(algorithms: dict) -> str:
 
 
 def save(results: dict, out: str | Path) -> list[Path]:
-    """results.json and the three figures into ``out``; returns the paths written."""
+    """results.json and the three figures (four with traces) into ``out``; returns the paths written."""
     from . import plots  # matplotlib only here
     out = Path(out)
-    write_json(out / "results.json", {k: results[k] for k in ("config", "algorithms", "seconds")})
     runs, names = results["runs"], list(results["algorithms"])
     by = {n: [r for r in runs if NAMES[r["algo"]] == n] for n in names}
+    traces = {n: {str(r["seed"]): r["trace"] for r in by[n]} for n in names if any(r["trace"] for r in by[n])}
+    doc = {k: results[k] for k in ("config", "algorithms", "seconds")}
+    if traces:   # {"x", "v" (the grid), "algorithms": {name: {seed: [{env_step, policy, total_steps, ...}]}}}
+        doc["traces"] = {"x": TRACE_X, "v": TRACE_V.tolist(), "algorithms": traces}
+    write_json(out / "results.json", doc)
     figs = {"car_trajs.png": plots.trajectories({n: [(r["obs"], r["actions"]) for r in by[n]] for n in names}),
             "returns.png": plots.return_histograms({n: np.concatenate([r["returns"] for r in by[n]])
                                                     for n in names}),
@@ -164,6 +188,8 @@ def save(results: dict, out: str | Path) -> list[Path]:
                 {n: {"tau": TAU, "learned": np.stack([r["quantiles"] for r in by[n]]),
                      "empirical": np.stack([r["discounted"] for r in by[n]]), "gaussian": n == "WCPG"}
                  for n in names})}
+    if traces:
+        figs["policy_trace.png"] = plots.policy_trace(traces, TRACE_V, TRACE_X)
     paths = [out / "results.json"]
     for fname, fig in figs.items():
         fig.savefig(out / fname, dpi=110, bbox_inches="tight")
@@ -188,6 +214,9 @@ def main(argv=None) -> int:
     p.add_argument("--resume", action="store_true", help="continue the runs saved in OUT/checkpoints")
     p.add_argument("--quick", action="store_true",
                    help="a tiny budget (1 seed, 400 steps, 20 episodes): checks the pipeline in seconds")
+    p.add_argument("--trace-every", type=int, default=0, metavar="N",
+                   help="every N environment steps record the policy a(x=1, v) and its greedy episode "
+                        "(results.json 'traces', policy_trace.png)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field of online.OnlineConfig for every run, e.g. --set mu=0.05 (repeatable)")
     args = p.parse_args(argv)
@@ -208,7 +237,7 @@ def main(argv=None) -> int:
             p.error(f"--set {key}={value!r}: {key} takes a {kinds[-1].__name__}, like its default {default!r}")
     kw = dict(algos=tuple(a.lower() for a in args.algos), seeds=tuple(args.seeds), distortion=args.distortion,
               env_steps=args.steps, warmup=args.warmup, eval_episodes=args.episodes, workers=args.workers,
-              out=args.out, resume=args.resume, online=overrides)
+              out=args.out, resume=args.resume, online=overrides, trace_every=args.trace_every)
     if args.quick:
         kw.update({k: v for k, v in CarConfig.QUICK.items() if k != "seeds" or args.seeds == list(d.seeds)})
     try:

@@ -5,7 +5,8 @@
   and acceleration against time, one line per seed, one column per algorithm;
 * ``return_histograms``: the distribution of evaluation returns per algorithm, mean and CVaR_α marked;
 * ``quantile_functions``: the learned quantile function Z(s0, π(s0); τ) against the empirical quantiles of the
-  discounted returns of rollouts from s0 (for WCPG the Gaussian μ + σΦ⁻¹(τ)).
+  discounted returns of rollouts from s0 (for WCPG the Gaussian μ + σΦ⁻¹(τ));
+* ``policy_trace``: the car's policy a(x = 1, v) against training time, one panel per algorithm and seed.
 """
 from __future__ import annotations
 
@@ -107,6 +108,37 @@ def quantile_functions(curves: dict, path=None):
         ax.legend(fontsize=8, loc="lower right")
     axes[0, 0].set_ylabel("discounted return from s0")
     fig.tight_layout()
+    return _save(fig, path)
+
+
+def policy_trace(traces: dict, v, x: float = 1.0, speed_limit: float = 1.0, path=None):
+    """``traces`` = {algo: {seed: [{"env_step", "policy" (n_v,), "total_steps", "risky_steps"}, ...]}}: per
+    algorithm (row) and seed (column), the policy a(x, v) against training time (colour: −1 brake, +1 throttle),
+    the speed limit dashed; the title gives the greedy episode's final total / risky steps."""
+    names = list(traces)
+    n_seeds = max(len(t) for t in traces.values())
+    fig, axes = plt.subplots(len(names), n_seeds, figsize=(2.6 * n_seeds + 1, 2.3 * len(names)), squeeze=False,
+                             sharex=True, sharey=True)
+    v = np.asarray(v)
+    for i, name in enumerate(names):
+        for j in range(n_seeds):
+            ax = axes[i, j]
+            if j >= len(traces[name]):
+                ax.axis("off")
+                continue
+            seed, rows = list(traces[name].items())[j]
+            steps = np.array([r["env_step"] for r in rows])                      # (n_evals,)
+            img = np.array([r["policy"] for r in rows]).T                        # (n_v, n_evals)
+            half = (steps[1] - steps[0]) / 2 if len(steps) > 1 else 0.5
+            im = ax.imshow(img, aspect="auto", origin="lower", cmap="coolwarm", vmin=-1, vmax=1,
+                           extent=[steps[0] - half, steps[-1] + half, v[0], v[-1]])
+            ax.axhline(speed_limit, color="k", ls="--", lw=0.8)
+            last = rows[-1]
+            ax.set_title(f"{name} seed {seed}: {last['total_steps']} / {last['risky_steps']}", fontsize=8)
+            if i == len(names) - 1:
+                ax.set_xlabel("environment step")
+        axes[i, 0].set_ylabel(f"v  (a at x = {x:g})")
+    fig.colorbar(im, ax=axes, shrink=0.8, label="action a")
     return _save(fig, path)
 
 
