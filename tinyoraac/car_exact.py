@@ -28,7 +28,7 @@ from typing import Callable
 
 import numpy as np
 
-from .envs.car import FINE, FINE_PROB, GOAL, GOAL_REWARD, MAX_STEPS, SPEED_LIMIT, STEP_REWARD, dynamics
+from .envs.car import DT, FINE, FINE_PROB, GOAL, GOAL_REWARD, MAX_STEPS, SPEED_LIMIT, STEP_REWARD, dynamics
 from .utils import TinyOraacError
 
 Policy = Callable[[float, float], float]   # (x, v) -> a
@@ -39,19 +39,19 @@ def full_throttle(x: float, v: float) -> float:
     return 1.0
 
 
+def hold(c: float) -> Policy:
+    """Accelerate to speed c and hold it: a = clip((c − v)/Δt, −1, 1), the action that reaches c in one step."""
+    return lambda x, v: float(np.clip((c - v) / DT, -1.0, 1.0))
+
+
 def saturate(x: float, v: float) -> float:
-    """Accelerate to v = 1 and hold it: the CVaR-optimal policy the paper's RAAC learns."""
-    return float(np.clip((SPEED_LIMIT - v) / 0.1, -1.0, 1.0))
+    """Accelerate to v = 1 and hold it (``hold(1.0)``): the CVaR-optimal policy the paper's RAAC learns."""
+    return hold(SPEED_LIMIT)(x, v)
 
 
 def constant(c: float) -> Policy:
     """a ≡ c: constant throttle (c = 1 is full throttle)."""
     return lambda x, v: float(c)
-
-
-def hold(c: float) -> Policy:
-    """Accelerate to speed c and hold it: a = clip((c − v)/Δt-units, −1, 1); ``hold(1.0)`` is ``saturate``."""
-    return lambda x, v: float(np.clip((c - v) / 0.1, -1.0, 1.0))
 
 
 def path(policy: Policy, x: float = 0.0, v: float = 0.0, first=None, gamma: float = 0.99, t0: int = 0):
