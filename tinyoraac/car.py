@@ -84,15 +84,11 @@ class CarConfig:
 def trace(act) -> dict:
     """How a policy looks during training (``--trace-every``): a(x = 1, v) on ``TRACE_V`` and one greedy episode
     from rest (the dynamics are deterministic, so its steps and risky steps are the policy's; Table 2's counts)."""
-    env = car_env.make()
-    obs, _ = env.reset(seed=0)
-    steps, risky, ret, done = 1, 0, 0.0, False
-    while not done:
-        obs, r, term, trunc, info = env.step(act(obs))
-        steps, risky, ret, done = steps + 1, risky + int(info["risky"]), ret + r, term or trunc
+    res = evaluate.evaluate(car_env.make, act, 1, seed=0)
     grid = np.stack([np.full_like(TRACE_V, TRACE_X), TRACE_V], -1).astype(np.float32)      # (n_v, 2)
-    return {"policy": [round(float(a), 4) for a in np.asarray(act(grid)).reshape(-1)], "total_steps": steps,
-            "risky_steps": risky, "return": ret, "reached": bool(term)}
+    return {"policy": [round(float(a), 4) for a in np.asarray(act(grid)).reshape(-1)],
+            "total_steps": int(res["lengths"][0]) + 1, "risky_steps": int(res["risky"][0]),
+            "return": float(res["returns"][0]), "reached": bool(res["terminated"][0])}
 
 
 def run_one(cfg: CarConfig, algo: str, seed: int, progress: bool = False) -> dict:
