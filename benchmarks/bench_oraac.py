@@ -20,6 +20,8 @@ import subprocess
 import sys
 import time
 
+from tinyoraac import BLAS_THREAD_VARS  # NumPy-free: the thread variables the package pins
+
 SIZES = {"paper": "paper (critic 256, actor 400-300-300, VAE 750-750, B=256)",
          "authors-hopper": "authors' hopper (critic 128, B=128)",
          "cpu": "CPU default (critic 64, actor 64-64, VAE 256-256, B=256)",
@@ -101,8 +103,7 @@ def main() -> None:
     print(f"{'size':<62} {'threads':>7} {'ms/iter':>8} {'GFLOP':>6} {'GFLOP/s peak':>12} {'limit ms':>8} {'x limit':>7}")
     for size in args.sizes:
         for threads in args.threads:
-            env = {**os.environ, **{k: str(threads) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
-                                                               "MKL_NUM_THREADS")}}
+            env = {**os.environ, **{k: str(threads) for k in BLAS_THREAD_VARS}}
             out = subprocess.run([sys.executable, __file__, "--worker", size, str(iters)], env=env,
                                  capture_output=True, text=True, check=True).stdout
             r = json.loads(out.strip().splitlines()[-1])

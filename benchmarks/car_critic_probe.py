@@ -22,7 +22,9 @@ import argparse
 import os
 import time
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from tinyoraac import one_blas_thread
+
+one_blas_thread()  # before NumPy is imported; a thread count the user set is kept
 import numpy as np  # noqa: E402
 from autograd import grad  # noqa: E402
 
@@ -30,7 +32,7 @@ from tinyoraac import car_exact, critic, metrics, nn  # noqa: E402
 from tinyoraac.car import S_MEAN, S_STD  # noqa: E402
 from tinyoraac.envs import car as car_env  # noqa: E402
 
-GAMMA, SCALE, KAPPA, PENALTY, P_FINE = 0.99, 0.01, 0.01, 25.0, 0.2
+GAMMA, SCALE, KAPPA, PENALTY, P_FINE = 0.99, 0.01, 0.01, car_env.FINE, car_env.FINE_PROB
 V_GRID = (0.8, 0.95, 1.0, 1.05, 1.1, 1.3)
 
 
