@@ -113,9 +113,9 @@ def improvement(policy: Policy, actions=np.linspace(-1, 1, 21), gamma: float = 0
     for t in range(MAX_STEPS):
         a_pi = policy(x, v)
         here = stats(policy, x, v, None, gamma, alpha, t)[key]
-        cv = np.array([stats(policy, x, v, float(a), gamma, alpha, t)[key] for a in actions])   # (n_a,)
-        rows.append({"t": t, "x": x, "v": v, "a": a_pi, "value": here, "best_a": float(actions[cv.argmax()]),
-                     "best_value": float(cv.max()), "gain": float(cv.max() - here)})
+        vals = np.array([stats(policy, x, v, float(a), gamma, alpha, t)[key] for a in actions])   # (n_a,)
+        rows.append({"t": t, "x": x, "v": v, "a": a_pi, "value": here, "best_a": float(actions[vals.argmax()]),
+                     "best_value": float(vals.max()), "gain": float(vals.max() - here)})
         x, v = dynamics(x, v, a_pi)
         if x >= GOAL:
             break
