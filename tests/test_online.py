@@ -48,6 +48,105 @@ def test_replay_buffer_overwrites_the_oldest_and_normalises_samples():
     assert set(np.unique(b["d"])) <= {0.0, 1.0}
 
 
+def _chain_buffer(n_step, gamma=0.5):
+    """Transitions t = 0..5 of two episodes: rewards 1, 2, 4, 8 (episode 1, truncated), 16, 32 (episode 2, whose
+    transition 4 is a prefix action and 5 terminates); state t stored as (t, 0), s' as (t + 1, 0)."""
+    buf = online.ReplayBuffer(S=2, A=1, size=10, n_step=n_step, gamma=gamma)
+    for t, (r, agent, end, d) in enumerate([(1, True, False, 0), (2, False, False, 0), (4, True, False, 0),
+                                           (8, True, True, 0), (16, False, False, 0), (32, True, True, 1)]):
+        buf.add([t, 0], [0.0], r, [t + 1, 0], d, agent, end)
+    return buf
+
+
+def test_n_step_returns_by_hand():
+    """γ = 1/2, n = 3. From t = 0: r_0, then a_1 is a prefix action, so m = 1 (the return stops before it).
+    From t = 1 (its own action may be anything): 2 + 4/2 + 8/4 = 6 with m = 3, bootstrapped at s_4 (a truncation
+    is bootstrapped). From t = 2: 4 + 8/2, m = 2 (the episode ends). From t = 4: 16 + 32/2 and no bootstrap (d)."""
+    buf = _chain_buffer(3)
+    rng = np.random.default_rng(0)
+    b = buf.sample(rng, 400, np.zeros(2, np.float32), np.ones(2, np.float32))
+    expect = {0: (1.0, 0.5, 1), 1: (6.0, 0.125, 4), 2: (8.0, 0.25, 4), 3: (8.0, 0.5, 4), 4: (32.0, 0.0, 6),
+              5: (32.0, 0.0, 6)}                                             # t: (R, γ^m (1 − d), s' of the last)
+    for t, (R, g, s2) in expect.items():
+        rows = b["s"][:, 0] == t
+        assert rows.any(), t
+        np.testing.assert_allclose(b["r"][rows], R)
+        np.testing.assert_allclose(b["g"][rows], g)
+        np.testing.assert_allclose(b["s2"][rows, 0], s2)
+
+
+def test_n_step_stops_at_the_write_head_and_n_1_is_the_paper_target():
+    buf = online.ReplayBuffer(S=2, A=1, size=10, n_step=4, gamma=0.5)
+    for t in range(2):                                                   # an episode still running
+        buf.add([t, 0], [0.0], 1.0, [t + 1, 0], 0, True, False)
+    b = buf.sample(np.random.default_rng(0), 100, np.zeros(2, np.float32), np.ones(2, np.float32))
+    first = b["s"][:, 0] == 0
+    np.testing.assert_allclose(b["r"][first], 1.5)                      # 1 + 1/2: transition 2 does not exist yet
+    np.testing.assert_allclose(b["s2"][first, 0], 2)
+    one = _chain_buffer(1).sample(np.random.default_rng(0), 50, np.zeros(2, np.float32), np.ones(2, np.float32))
+    assert "g" not in one                                                # the update uses γ(1 − d) itself
+    np.testing.assert_allclose(one["r"], 2.0 ** one["s"][:, 0])
+
+
+def test_update_with_the_one_step_discount_given_equals_the_default():
+    """``g`` = γ(1 − d) in the batch must give bit-identical updates (RAAC and WCPG)."""
+    rng = np.random.default_rng(0)
+    B, F = 16, np.float32
+    batch = {"s": rng.standard_normal((B, 2)).astype(F), "a": rng.uniform(-1, 1, (B, 1)).astype(F),
+             "r": rng.standard_normal(B).astype(F), "s2": rng.standard_normal((B, 2)).astype(F),
+             "d": (rng.random(B) < 0.3).astype(F)}
+    for algo in ("raac", "wcpg"):
+        cfg = online.OnlineConfig(algo=algo, batch_size=B)
+        module = online.ALGOS[algo][0]
+        states = [module.init(cfg.agent_config(), 2, 1, np.full(1, -1, F), np.ones(1, F), np.random.default_rng(1))
+                  for _ in range(2)]
+        g = (F(cfg.gamma) * (1 - batch["d"])).astype(F)
+        module.update(states[0], batch, np.random.default_rng(2))
+        module.update(states[1], {**batch, "g": g}, np.random.default_rng(2))
+        for (path, x), (_, y) in zip(nn.tree_leaves(states[0].params), nn.tree_leaves(states[1].params)):
+            np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-7, err_msg=f"{algo} {path}")
+
+
+def test_wcpg_n_step_moment_targets_by_hand():
+    """R + g Q' and R² + 2 g R Q' + g² M' for an n-step sample (R = 3, g = 1/4, Q' = 2, M' = 5)."""
+    y_q, y_m = wcpg.bellman_targets(np.array([3.0]), np.array([0.0]), np.array([2.0]), np.array([5.0]), 0.5,
+                                    g=np.array([0.25]))
+    np.testing.assert_allclose([y_q[0], y_m[0]], [3.5, 9 + 2 * 0.25 * 3 * 2 + 0.0625 * 5])
+
+
+def test_prefix_episodes_hold_the_prefix_then_the_agent_and_end_after_explore_len():
+    steps = []
+    cfg = online.OnlineConfig(algo="d4pg", env_steps=400, warmup=399, noise=0.0, warmup_mode="prefix",
+                              explore_len=7)
+    hist = online.train(cfg, car_env.make, S_MEAN, S_STD, progress=False,
+                        prefix=lambda g: (np.array([0.5], np.float32), steps.append(int(g.integers(0, 5))) or steps[-1]))
+    lengths = [e["length"] for e in hist["episodes"]]
+    assert lengths == [k + 7 for k in steps[:len(lengths)]]             # each episode: its prefix, then 7 steps
+    ep = hist["episodes"][0]
+    assert ep["return"] == -10 * ep["length"]                           # slow: no goal, no fine
+
+
+def test_prefix_mode_records_which_actions_were_the_agents(monkeypatch):
+    cfg = online.OnlineConfig(algo="d4pg", env_steps=100, warmup=99, noise=0.0, warmup_mode="prefix", explore_len=5)
+    rows, add = [], online.ReplayBuffer.add
+
+    def spy(self, s, a, r, s2, d, agent=True, end=False):
+        rows.append((round(float(a[0]), 6), agent, end))
+        return add(self, s, a, r, s2, d, agent, end)
+    monkeypatch.setattr(online.ReplayBuffer, "add", spy)
+    online.train(cfg, car_env.make, S_MEAN, S_STD, progress=False, prefix=lambda g: (np.array([0.7], np.float32), 3))
+    # 3 prefix steps at 0.7, then the zero-initialised actor (a ≡ 0) for 5 steps, the last one ending the episode
+    assert rows[:8] == [(0.7, False, False)] * 3 + [(0.0, True, False)] * 4 + [(0.0, True, True)]
+    assert rows[8] == (0.7, False, False)
+
+
+@pytest.mark.parametrize("kw, message", [(dict(n_step=0), "n_step"), (dict(prefix_prob=1.5), "prefix_prob"),
+                                         (dict(explore_len=-1), "explore_len")])
+def test_bad_recipe_settings_are_refused(kw, message):
+    with pytest.raises(TinyOraacError, match=message):
+        online.OnlineConfig(**kw)
+
+
 @pytest.mark.parametrize("algo", ["raac", "wcpg"])
 def test_same_seed_same_numbers(algo):
     cfg = online.OnlineConfig(algo=algo, seed=3, env_steps=260, warmup=200, warmup_low=0.0, warmup_high=1.0)
@@ -106,25 +205,28 @@ def test_small_kappa_learns_the_binomial_tail_that_kappa_1_flattens():
     assert (z_small[2] - z_small[0]) > 1.5 * (z_one[2] - z_one[0]), (z_small, z_one)  # κ = 1: expectile-like
 
 
-CAR_RUN = dict(env_steps=5000, warmup=1000, warmup_low=0.0, warmup_high=1.0)
-
-
-def _final(algo, seed=0):
-    hist = online.train(online.OnlineConfig(algo=algo, seed=seed, **CAR_RUN), car_env.make, S_MEAN, S_STD,
-                        progress=False)
-    from tinyoraac import evaluate
+def _final(algo, seed):
+    """One run of the default car recipe (``car.CarConfig``, 12,000 steps), its greedy policy evaluated."""
+    from tinyoraac import car, evaluate
+    hist = online.train(car.CarConfig().run_config(algo, seed), car_env.make, car.S_MEAN, car.S_STD,
+                        progress=False, prefix=car.drive_to_random_speed)
     return evaluate.summary(evaluate.evaluate(car_env.make, online.act_fn(hist), 50, seed=99))
 
 
-def test_d4pg_accelerates_through_the_speed_limit():
-    s = _final("d4pg")
-    assert s["risky_steps"] >= 10 and s["mean"] > 60 and s["duration"] <= 25, s   # full throttle: 13, 80, 23
+def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it():
+    """Table 2's split, end to end, on seed 1 of the default run (python -m tinyoraac.car): RAAC saturates the
+    speed below 1 (0 risky steps, 33 time points; the paper: 0 and 33), D4PG accelerates through the limit
+    (13 risky, 24 time points, as in the paper). RAAC does this on 2 of the default run's 5 seeds (docs/car.md);
+    this test pins one of them so that the recipe cannot silently regress."""
+    raac, d4pg = _final("raac", 1), _final("d4pg", 1)
+    assert raac["risky_steps"] == 0 and raac["duration"] < 40, raac
+    assert d4pg["risky_steps"] >= 10 and d4pg["mean"] > 60 and d4pg["duration"] <= 25, d4pg
+    assert raac["cvar_0.1"] > d4pg["cvar_0.1"] and d4pg["mean"] > raac["mean"], (raac, d4pg)
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not full_size(), reason="a known gap, run with TINYORAAC_FULL=1 (make test-full)")
-@pytest.mark.xfail(reason="RAAC does not yet learn to saturate v ≤ 1 within this budget (see docs/car.md)",
-                   strict=False)
-def test_raac_keeps_the_car_under_the_speed_limit():
-    s = _final("raac")
-    assert s["risky_steps"] == 0 and s["duration"] < 60, s
+@pytest.mark.xfail(reason="RAAC keeps v ≤ 1 on 2 of 5 seeds, not yet on most (see docs/car.md)", strict=False)
+def test_raac_keeps_the_car_under_the_speed_limit_on_most_seeds():
+    safe = [_final("raac", seed)["risky_steps"] == 0 for seed in range(5)]
+    assert sum(safe) >= 3, safe

@@ -333,11 +333,12 @@ def test_behaviour_training_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):
         behavior.train(replace(cfg, step_size=0.5), verbose=False, checkpoint_dir=tmp_path, resume=True)
 
 
-def test_the_online_car_loop_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):
+@pytest.mark.parametrize("recipe", [{}, dict(warmup_mode="prefix", prefix_prob=0.5, explore_len=15, n_step=5)])
+def test_the_online_car_loop_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch, recipe):
     from tinyoraac import online
     from tinyoraac.envs import car as car_env
     from tinyoraac.utils import TrainingInterrupted
-    cfg = online.OnlineConfig(algo="raac", env_steps=700, warmup=300, batch_size=32, log_every=50)
+    cfg = online.OnlineConfig(algo="raac", env_steps=700, warmup=300, batch_size=32, log_every=50, **recipe)
     full = online.train(cfg, car_env.make, progress=False)
     real_save, saves = online._save, []
 

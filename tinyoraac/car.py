@@ -10,11 +10,11 @@ Columns, as in the paper (see ``envs/car.py`` for the conventions that reproduce
 undiscounted episode return; Risky Steps = time points of the trajectory s_0..s_T with v > 1; Total Steps =
 time points s_0..s_T, i.e. T + 1 for an episode of T steps (full throttle: 13 and 24).
 
-    python -m tinyoraac.car                        # 3 algorithms × 5 seeds, about 5 minutes on 2 cores
+    python -m tinyoraac.car                        # 3 algorithms × 5 seeds, about 5½ minutes on 2 cores
     python -m tinyoraac.car --quick                # a smoke test in seconds (numbers meaningless)
     python -m tinyoraac.car --algos raac --distortion wang:-0.75 --seeds 0 1
     python -m tinyoraac.car --distortion my_risk.py:my_beta      # your distortion, for RAAC
-    python -m tinyoraac.car --algos raac d4pg --trace-every 250   # how the policies change while training
+    python -m tinyoraac.car --algos raac d4pg --trace-every 1000  # how the policies change while training
 """
 from __future__ import annotations
 
@@ -41,10 +41,32 @@ from .utils import Progress, TinyOraacError, parse_settings, write_json  # noqa:
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
 METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
-S_MEAN = np.array([1.25, 1.0], np.float32)   # fixed state scales: x ∈ [0, 2.6], v ∈ [0, 2.3]
-S_STD = np.array([1.25, 1.0], np.float32)
+S_MEAN = np.array([1.25, 1.0], np.float32)   # fixed state scales: (x − 1.25)/1.25 and (v − 1)/0.1, so that the
+S_STD = np.array([1.25, 0.1], np.float32)    # networks resolve the speed limit v = 1 (a fine within 0.05 of it)
 TAU = np.linspace(0.005, 0.995, 100, dtype=np.float32)  # levels of the quantile-function figure
 TRACE_X, TRACE_V = 1.0, np.linspace(0.0, 1.6, 17)       # the policy trace records a(x = 1, v) on this v grid
+
+# How the three agents are trained on the car (docs/car.md, "The training recipe"). The paper leaves all of it
+# open; each choice removes one obstacle measured in docs/car.md:
+RECIPE = dict(
+    warmup_mode="prefix",   # every warm-up episode, and half the later ones, start with ``drive_to_random_speed``
+    prefix_prob=0.5,
+    explore_len=40,         # ... and end 40 steps after it: many short episodes, every speed covered
+    n_step=20,              # 20-step returns along the agent's own actions (1-step TD smears the fines' tail)
+    actor_delay=6000,       # critic first: it learns the initial, coasting policy (a ≡ 0) before the actor moves
+    lr_actor=1e-4,          # the paper's actor rate (Appendix, Hyperparameters)
+    mu=0.05,                # a faster target network: the goal's value reaches the start in ~20 hops
+    noise=0.05,             # the agent's exploration noise, small so that its n-step returns are near on-policy
+    batch_size=64,
+)
+
+
+def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    """The exploratory prefix of a training episode: from rest, hold a throttle c ~ U[0.3, 1] until a speed
+    u ~ U[0, 1.5], i.e. for k = ⌊u/(c Δt)⌋ steps; then the agent drives. Episodes thus hand over to the agent at
+    every speed on both sides of the limit, reached by driving (the environment still starts at rest)."""
+    c, u = rng.uniform(0.3, 1.0), rng.uniform(0.0, 1.5)
+    return np.array([c], np.float32), int(u / (c * car_env.DT))
 
 
 @dataclass
@@ -53,8 +75,8 @@ class CarConfig:
     algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of online.ALGOS)
     seeds: tuple = (0, 1, 2, 3, 4)              # training seeds (the paper: 5)
     distortion: str = "cvar:0.1"                # RAAC's risk distortion (spec, file.py:fn or module:fn)
-    env_steps: int = 5000                       # environment interactions per run, warm-up included
-    warmup: int = 1000                          # warm-up steps: a random constant throttle per episode
+    env_steps: int = 12000                      # environment interactions per run, warm-up included
+    warmup: int = 1000                          # warm-up steps: no updates yet (prefix, then the initial actor)
     eval_episodes: int = 200                    # evaluation episodes per final policy (paper: 1000 steps)
     workers: int = 2                            # parallel worker processes (one BLAS thread each)
     out: str = "runs/car"                       # output folder for results.json and the figures
@@ -69,7 +91,7 @@ class CarConfig:
         """The OnlineConfig of one (algorithm, seed) run."""
         return online.OnlineConfig(algo=algo, seed=int(seed), env_steps=self.env_steps, warmup=self.warmup,
                                    warmup_low=0.0, warmup_high=1.0, distortion=self.distortion,
-                                   **{"eval_every": self.trace_every, **self.online})
+                                   **{**RECIPE, "eval_every": self.trace_every, **self.online})
 
     def check(self) -> None:
         bad = [a for a in self.algos if a not in online.ALGOS]
@@ -98,7 +120,7 @@ def run_one(cfg: CarConfig, algo: str, seed: int, progress: bool = False) -> dic
     folder = Path(cfg.out) / "checkpoints" / f"{algo}-seed{seed}" if cfg.checkpoint_every else None
     hist = online.train(rc, car_env.make, S_MEAN, S_STD, progress=progress, desc=f"{NAMES[algo]} seed {seed}",
                         checkpoint_dir=folder, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume,
-                        evaluate=trace if cfg.trace_every else None)
+                        evaluate=trace if cfg.trace_every else None, prefix=drive_to_random_speed)
     train_s = time.time() - t0
     pi = online.act_fn(hist)
     res = evaluate.evaluate(car_env.make, pi, cfg.eval_episodes, seed=1_000_000 + 10_000 * int(seed),

@@ -1,7 +1,7 @@
 """The off-policy setting of Section 5.1 ("without the offline layer"): an online loop shared by three agents.
 
     RAAC  IQN critic, actor maximising CVaR_0.1 of Z (any distortion), no VAE     oraac.Config.preset(algo="raac")
-    D4PG  RAAC with the neutral distortion: IQN critic, 1-step returns, mean actor  (Barth-Maron et al. 2018)
+    D4PG  RAAC with the neutral distortion: IQN critic, mean actor                   (Barth-Maron et al. 2018)
     WCPG  Gaussian critic (mean and second moment), actor on the Gaussian CVaR_0.1  wcpg.Config.preset(algo="wcpg")
 
 The loop (as in DDPG / TD3): ``warmup`` steps of exploratory actions fill the replay buffer, then at every
@@ -10,6 +10,14 @@ the transition (s, a, r, s', d) is stored, with d = 1 only when the episode *ter
 is bootstrapped), and ``updates_per_step`` updates run on uniform minibatches of the buffer. Warm-up actions
 are either i.i.d. uniform (``warmup_mode="uniform"``) or one uniform draw per episode held constant
 (``"constant"``, plus the noise): temporally correlated, so that a car reaches every speed, the risky ones too.
+With ``warmup_mode="prefix"`` every warm-up episode, and each later one with probability ``prefix_prob``,
+starts with an exploratory *prefix*: one action held for a number of steps, both drawn by ``prefix(rng)`` (an
+argument of ``train``; by default a uniform action for U{0..prefix_steps} steps); then the agent drives (during
+the warm-up, the initial actor). ``explore_len`` ends training episodes that many steps after the prefix
+(truncated, so bootstrapped). ``n_step`` > 1 replaces the 1-step target by the n-step return along the agent's
+own actions: Σ_{k<m} γ^k r_{t+k} + γ^m Z'(s_{t+m}, π'(s_{t+m})), where m ≤ n stops at the episode's end and
+before the first prefix or warm-up action after t (the first action a_t may be any: it is the one Z(s, a)
+is about). The agent's Gaussian noise is not corrected for (as in D4PG's n-step returns).
 
 Three choices the paper does not specify, and why (each is a field of ``OnlineConfig``):
 * ``kappa = 0.01`` in *scaled* reward units (1 reward unit with ``reward_scale = 0.01``). The quantile Huber
@@ -48,7 +56,12 @@ class OnlineConfig:
     env_steps: int = 6000               # environment interactions, warm-up included
     warmup: int = 1000                  # first steps: exploratory (warm-up) actions instead of the actor's
     learning_starts: int | None = None  # first environment step with updates (None: = warmup)
-    warmup_mode: str = "constant"       # "constant": one uniform action per episode; "uniform": i.i.d. per step
+    warmup_mode: str = "constant"       # "constant": one uniform action per episode; "uniform": i.i.d. per step;
+    #                                     "prefix": a held action for some steps, then the agent (see above)
+    prefix_prob: float = 0.0            # after the warm-up, the probability that an episode starts with a prefix
+    prefix_steps: int = 30              # the default prefix's longest length (train's ``prefix`` replaces it)
+    explore_len: int = 0                # training episodes end this many steps after their prefix (0: never)
+    n_step: int = 1                     # n of the n-step returns (1: the paper's 1-step target)
     warmup_low: float | None = None     # warm-up actions are drawn from [warmup_low, warmup_high] (None: bounds)
     warmup_high: float | None = None
     noise: float = 0.2                  # σ of the Gaussian exploration noise (in action units)
@@ -75,8 +88,12 @@ class OnlineConfig:
     def __post_init__(self):
         if self.algo not in ALGOS:
             raise TinyOraacError(f"unknown algorithm {self.algo!r}; choose one of {sorted(ALGOS)}")
-        if self.warmup_mode not in ("constant", "uniform"):
-            raise TinyOraacError(f"warmup_mode must be 'constant' or 'uniform', got {self.warmup_mode!r}")
+        if self.warmup_mode not in ("constant", "uniform", "prefix"):
+            raise TinyOraacError(f"warmup_mode must be 'constant', 'uniform' or 'prefix', got {self.warmup_mode!r}")
+        if self.n_step < 1 or self.explore_len < 0 or self.prefix_steps < 0 or not 0 <= self.prefix_prob <= 1:
+            raise TinyOraacError(f"need n_step ≥ 1, explore_len ≥ 0, prefix_steps ≥ 0 and 0 ≤ prefix_prob ≤ 1, got "
+                                 f"n_step={self.n_step}, explore_len={self.explore_len}, "
+                                 f"prefix_steps={self.prefix_steps}, prefix_prob={self.prefix_prob}")
         if not 0 <= self.warmup < self.env_steps:
             raise TinyOraacError(f"need 0 ≤ warmup < env_steps, got warmup={self.warmup}, "
                                  f"env_steps={self.env_steps}")
@@ -107,32 +124,53 @@ class OnlineConfig:
 
 
 class ReplayBuffer:
-    """A ring buffer of raw transitions; ``sample`` returns a normalised float32 batch for ``update``."""
+    """A ring buffer of raw transitions; ``sample`` returns a normalised float32 batch for ``update``.
 
-    def __init__(self, S: int, A: int, size: int):
+    Each transition also records whether its action was the agent's (``agent``) and whether the episode ended
+    with it (``end``: terminated or truncated), which is where an n-step return (``n_step`` > 1) must stop."""
+
+    def __init__(self, S: int, A: int, size: int, n_step: int = 1, gamma: float = 0.99):
         self.s, self.s2 = np.zeros((size, S), F32), np.zeros((size, S), F32)
         self.a, self.r, self.d = np.zeros((size, A), F32), np.zeros(size, F32), np.zeros(size, F32)
-        self.size, self.n, self.i = size, 0, 0
+        self.agent, self.end = np.zeros(size, bool), np.zeros(size, bool)
+        self.size, self.n, self.i, self.n_step, self.gamma = size, 0, 0, int(n_step), float(gamma)
 
-    def add(self, s, a, r, s2, d) -> None:
+    def add(self, s, a, r, s2, d, agent: bool = True, end: bool = False) -> None:
         i = self.i
         self.s[i], self.a[i], self.r[i], self.s2[i], self.d[i] = s, a, r, s2, d
+        self.agent[i], self.end[i] = agent, end or bool(d)
         self.i, self.n = (i + 1) % self.size, min(self.n + 1, self.size)
 
     def sample(self, rng: np.random.Generator, B: int, s_mean, s_std) -> dict:
         idx = rng.integers(0, self.n, B)                                         # (B,)
-        return {"s": (self.s[idx] - s_mean) / s_std, "a": self.a[idx], "r": self.r[idx],  # (B, S) − (S,)
-                "s2": (self.s2[idx] - s_mean) / s_std, "d": self.d[idx]}
+        if self.n_step == 1:
+            return {"s": (self.s[idx] - s_mean) / s_std, "a": self.a[idx], "r": self.r[idx],  # (B, S) − (S,)
+                    "s2": (self.s2[idx] - s_mean) / s_std, "d": self.d[idx]}
+        R, disc, last = self.r[idx].astype(np.float64), np.full(B, self.gamma), idx.copy()   # (B,) each
+        live = ~self.end[idx]                            # may the return go on past step k − 1?
+        for k in range(1, self.n_step):
+            j = (idx + k) % self.size
+            live &= (j != self.i) & self.agent[j]        # stop at the write head and before a prefix action
+            R += live * disc * self.r[j]
+            disc = np.where(live, disc * self.gamma, disc)
+            last = np.where(live, j, last)
+            live &= ~self.end[j]
+        return {"s": (self.s[idx] - s_mean) / s_std, "a": self.a[idx], "r": R.astype(F32),
+                "s2": (self.s2[last] - s_mean) / s_std, "d": self.d[last],
+                "g": (disc * (1.0 - self.d[last])).astype(F32)}    # the bootstrap's discount γ^m (1 − d)
+
+
+BUFFER_FIELDS = ("s", "a", "r", "s2", "d", "agent", "end")
 
 
 def _save(folder, state, rng, env, buf, loop: dict, history: dict) -> None:
     """The whole online run at an environment step: agent, replay buffer, env, loop variables, history."""
-    tree = {**checkpoint.agent_tree(state), "buffer": {k: getattr(buf, k) for k in ("s", "a", "r", "s2", "d")},
+    tree = {**checkpoint.agent_tree(state), "buffer": {k: getattr(buf, k) for k in BUFFER_FIELDS},
             "obs": loop["obs"], "held": loop["held"]}
     meta = {"config": history["config"], "step": state.step, "rng": rng.bit_generator.state,
             "env": env.get_state(), "buffer": [buf.n, buf.i], "history": {k: history[k] for k in
                                                                           ("log", "episodes", "evals")},
-            "loop": {k: loop[k] for k in ("t", "ep_return", "ep_len", "ep_risky")}}
+            "loop": {k: loop[k] for k in ("t", "ep_return", "ep_len", "ep_risky", "plen")}}
     checkpoint.save_raw(folder, tree, meta)
 
 
@@ -141,7 +179,7 @@ def _load(folder, state, rng, env, buf, history: dict) -> dict:
     if meta["config"] != checkpoint.jsonable(history["config"]):
         raise checkpoint.CheckpointMismatch(f"{folder} holds an online run with other settings")
     checkpoint.restore_agent(state, tree, meta["step"])
-    for k in ("s", "a", "r", "s2", "d"):
+    for k in BUFFER_FIELDS:
         getattr(buf, k)[...] = tree["buffer"][k]
     buf.n, buf.i = meta["buffer"]
     rng.bit_generator.state = meta["rng"]
@@ -151,7 +189,8 @@ def _load(folder, state, rng, env, buf, history: dict) -> dict:
 
 
 def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
-          desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False) -> dict:
+          desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False,
+          prefix=None) -> dict:
     """Run ``config.env_steps`` interactions with ``make_env()``; returns the history.
 
     ``s_mean``, ``s_std`` (S,) fix the state normalisation (None: identity). ``evaluate(act_fn) -> dict``
@@ -161,7 +200,8 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
     "evals": [{"env_step", metrics}]}``. With ``checkpoint_dir`` the run (agent, replay buffer, environment and
     loop) is saved every ``checkpoint_every`` environment steps, at the end and on Ctrl-C (between steps), and
     ``resume=True`` continues it to exactly the parameters of an uninterrupted run; the environment must have
-    ``get_state`` / ``set_state`` (the car has).
+    ``get_state`` / ``set_state`` (the car has). ``prefix(rng) -> (action (A,), steps)`` draws the exploratory
+    prefix of ``warmup_mode="prefix"`` (None: a uniform action in the warm-up range for U{0..prefix_steps} steps).
     """
     module = ALGOS[config.algo][0]
     rng = np.random.default_rng(config.seed)
@@ -172,9 +212,21 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
     if config.actor_zero_init:  # a ≡ centre (the car coasts): see the module docstring
         for net in (state.params["actor"], state.targets["actor"]):
             net[-1]["W"][...], net[-1]["b"][...] = 0.0, 0.0
-    buf = ReplayBuffer(S, A, config.buffer_size)
+    buf = ReplayBuffer(S, A, config.buffer_size, config.n_step, config.gamma)
     w_low = low if config.warmup_low is None else np.full(A, config.warmup_low, F32)
     w_high = high if config.warmup_high is None else np.full(A, config.warmup_high, F32)
+    if prefix is None:
+        def prefix(g):
+            return g.uniform(w_low, w_high).astype(F32), int(g.integers(0, config.prefix_steps + 1))
+
+    def new_episode(t: int) -> tuple:
+        """(held action, prefix length) of an episode starting at step t (length 0: no prefix)."""
+        held = rng.uniform(w_low, w_high).astype(F32)                  # (A,) the warm-up action of this episode
+        if config.warmup_mode == "prefix" and (t < config.warmup or rng.random() < config.prefix_prob):
+            a, k = prefix(rng)
+            return np.asarray(a, F32).reshape(A), int(k)
+        return held, 0
+
     history = {"config": config.to_dict(), "state": state, "module": module, "log": [], "episodes": [],
                "evals": []}
 
@@ -183,17 +235,17 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
         raise TinyOraacError(f"updates start at step {start}, before the buffer holds one batch "
                              f"({config.batch_size}); raise learning_starts / warmup")
     obs, _ = env.reset(seed=int(rng.integers(2 ** 31)))
-    held = rng.uniform(w_low, w_high).astype(F32)                  # (A,) the warm-up action of this episode
+    held, plen = new_episode(0)
     ep_return, ep_len, ep_risky, t0 = 0.0, 0, 0, 0
     if resume and checkpoint.exists(checkpoint_dir):
         loop = _load(checkpoint_dir, state, rng, env, buf, history)
-        t0, obs, held = loop["t"], loop["obs"], loop["held"]
+        t0, obs, held, plen = loop["t"], loop["obs"], loop["held"], loop["plen"]
         ep_return, ep_len, ep_risky = loop["ep_return"], loop["ep_len"], loop["ep_risky"]
 
     def save(t):
         if checkpoint_dir is not None:
-            _save(checkpoint_dir, state, rng, env, buf, dict(t=t, obs=obs, held=held, ep_return=ep_return,
-                                                             ep_len=ep_len, ep_risky=ep_risky), history)
+            _save(checkpoint_dir, state, rng, env, buf, dict(t=t, obs=obs, held=held, plen=plen, ep_len=ep_len,
+                                                             ep_return=ep_return, ep_risky=ep_risky), history)
     # np.errstate: autograd's tanh gradient 1/cosh² overflows to 1/inf = 0 for a saturated actor; that is the
     # correct limit, so the warning is silenced rather than shown to every user.
     with Progress(config.env_steps, desc or config.algo.upper(), enabled=progress) as bar, \
@@ -204,13 +256,18 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
                 save(t)
             if ctrl_c.requested:
                 raise TrainingInterrupted(t, checkpoint_dir)
-            if t < config.warmup:
+            if config.warmup_mode == "prefix":
+                agent = ep_len >= plen
+                a = module.act(state, obs) if agent else held
+            elif t < config.warmup:
+                agent = False
                 a = held if config.warmup_mode == "constant" else rng.uniform(w_low, w_high).astype(F32)
             else:
-                a = module.act(state, obs)                          # (A,) deterministic policy
+                agent, a = True, module.act(state, obs)             # (A,) deterministic policy
             a = np.clip(a + config.noise * rng.standard_normal(A), low, high).astype(F32)
             obs2, r, terminated, truncated, info = env.step(a)
-            buf.add(obs, a, r, obs2, float(terminated))
+            truncated = truncated or bool(config.explore_len and ep_len + 1 >= plen + config.explore_len)
+            buf.add(obs, a, r, obs2, float(terminated), agent, terminated or truncated)
             obs = obs2
             ep_return, ep_len, ep_risky = ep_return + r, ep_len + 1, ep_risky + bool(info.get("risky", False))
             if t >= start:
@@ -234,7 +291,7 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
                 history["episodes"].append({"env_step": t + 1, "return": ep_return, "length": ep_len,
                                             "risky": ep_risky})
                 obs, _ = env.reset(seed=int(rng.integers(2 ** 31)))
-                held = rng.uniform(w_low, w_high).astype(F32)
+                held, plen = new_episode(t + 1)
                 ep_return, ep_len, ep_risky = 0.0, 0, 0
     check_finite(state.params, f"{config.algo} parameters after {state.step} updates")
     if checkpoint_dir is not None and t0 < config.env_steps:

@@ -155,6 +155,9 @@ def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
 def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[TrainState, dict]:
     """One iteration of Algorithm 1 on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised s).
 
+    An optional ``g`` (B,) is the discount of each sample's bootstrap (default γ(1 − d)); n-step returns
+    (``online.ReplayBuffer``) set it to γ^m (1 − d) and ``r`` to the m rewards' discounted sum.
+
     Updates ``state`` in place (and returns it) with the metrics of this step.
     """
     cfg, p = state.config, state.params
@@ -170,7 +173,8 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
         a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)             # (B, A)
         tau2 = rng.uniform(size=(B, cfg.n_target_quantiles)).astype(F32)                       # (B, N')
         z2 = critic(state.targets["critic"], s2, a2, tau2)                                     # (B, N')
-        target = (cfg.reward_scale * r)[:, None] + cfg.gamma * (1.0 - d)[:, None] * z2        # (B, 1) + (B, N')
+        g = batch["g"] if "g" in batch else cfg.gamma * (1.0 - d)   # (B,) bootstrap discount (n-step: γ^m (1 − d))
+        target = (cfg.reward_scale * r)[:, None] + g[:, None] * z2                            # (B, 1) + (B, N')
         tau = rng.uniform(size=(B, cfg.n_quantiles)).astype(F32)                               # (B, N)
         metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, tau, target, cfg.kappa)
         # 3. the actor, on the distorted quantiles of the updated critic

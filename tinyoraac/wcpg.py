@@ -76,10 +76,15 @@ def gaussian_cvar(q, m, alpha: float):
     return q - anp.sqrt(var) * F32(cvar_factor(alpha))
 
 
-def bellman_targets(r, d, q2, m2, gamma: float):
-    """y_Q = r + γ(1−d)Q',  y_M = r² + (1−d)(2γ r Q' + γ² M'): all (B,). Computed outside the loss (stop-gradient)."""
-    live = 1.0 - d
-    return r + gamma * live * q2, r * r + live * (2.0 * gamma * r * q2 + gamma * gamma * m2)
+def bellman_targets(r, d, q2, m2, gamma: float, g=None):
+    """y_Q = r + γ(1−d)Q',  y_M = r² + (1−d)(2γ r Q' + γ² M'): all (B,). Computed outside the loss (stop-gradient).
+
+    ``g`` (B,) replaces γ(1−d) by each sample's own bootstrap discount (n-step returns: γ^m (1−d), r the m
+    rewards' discounted sum); as (1−d)² = 1−d, g = γ(1−d) gives the same targets."""
+    if g is None:
+        live = 1.0 - d
+        return r + gamma * live * q2, r * r + live * (2.0 * gamma * r * q2 + gamma * gamma * m2)
+    return r + g * q2, r * r + 2.0 * g * r * q2 + g * g * m2
 
 
 def critic_loss(params: dict, s, a, y_q, y_m):
@@ -137,7 +142,7 @@ def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tu
     b2 = sample(p["vae"], s2, rng, state.low, state.high) if cfg.use_vae else None
     a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)             # (B, A)
     q2, m2 = moments(state.targets["critic"], s2, a2)                                      # (B,), (B,)
-    y_q, y_m = bellman_targets(r, d, q2, m2, cfg.gamma)
+    y_q, y_m = bellman_targets(r, d, q2, m2, cfg.gamma, batch.get("g"))
     metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, y_q, y_m)
     # 3. the actor, on the Gaussian CVaR of the updated critic
     b = sample(p["vae"], s, rng, state.low, state.high) if cfg.use_vae else None
