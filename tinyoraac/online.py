@@ -19,15 +19,16 @@ own actions: Σ_{k<m} γ^k r_{t+k} + γ^m Z'(s_{t+m}, π'(s_{t+m})), where m ≤
 before the first prefix or warm-up action after t (the first action a_t may be any: it is the one Z(s, a)
 is about). The agent's Gaussian noise is not corrected for (as in D4PG's n-step returns).
 
-Three choices the paper does not specify, and why (each is a field of ``OnlineConfig``):
+Choices the paper does not specify, and why (each is a field of ``OnlineConfig``):
 * ``kappa = 0.01`` in *scaled* reward units (1 reward unit with ``reward_scale = 0.01``). The quantile Huber
   loss is quadratic for |δ| < κ, where it fits *expectiles*, not quantiles; with κ = 1 (= 100 reward units)
   every TD error of the car is in that regime and the learned distribution collapses towards its mean: the
   fines' tail, the one thing RAAC needs, disappears (on a 10-step chain of Bernoulli fines the learned
   quantiles span 26 instead of 96 reward units at κ = 1, and match the true ones at κ = 0.01).
 * ``actor_zero_init``: the actor's output layer starts at zero, so the first policy coasts (a ≡ 0);
-* the warm-up drives each episode at one random throttle (``warmup_mode="constant"``), so the buffer holds
-  slow, safe episodes and fast, fined ones.
+* the warm-up. The defaults here (one random throttle per episode, 1-step targets) are the loop's plain form;
+  the car's experiment uses exploratory prefixes, 20-step returns and a frozen actor at first
+  (``tinyoraac.car.RECIPE``, explained in ``docs/car.md``).
 
 ``train(config, make_env) -> history`` is the whole experiment for one agent and one seed; all randomness
 comes from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers.
