@@ -206,7 +206,8 @@ def test_small_kappa_learns_the_binomial_tail_that_kappa_1_flattens():
 
 
 def _final(algo, seed):
-    """One run of the default car recipe (``car.CarConfig``, 12,000 steps), its greedy policy evaluated."""
+    """One run of the default car recipe (``car.CarConfig``, 12,000 steps, 22,000 updates), its greedy policy
+    evaluated."""
     from tinyoraac import car, evaluate
     hist = online.train(car.CarConfig().run_config(algo, seed), car_env.make, car.S_MEAN, car.S_STD,
                         progress=False, prefix=car.drive_to_random_speed)
@@ -215,9 +216,9 @@ def _final(algo, seed):
 
 def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it():
     """Table 2's split, end to end, on seed 1 of the default run (python -m tinyoraac.car): RAAC saturates the
-    speed below 1 (0 risky steps, 33 time points; the paper: 0 and 33), D4PG accelerates through the limit
-    (13 risky, 24 time points, as in the paper). RAAC does this on 2 of the default run's 5 seeds (docs/car.md);
-    this test pins one of them so that the recipe cannot silently regress."""
+    speed below 1 (0 risky steps in 35 time points; the paper: 0 and 33), D4PG accelerates through the limit
+    (13 risky, 24 time points, as in the paper). RAAC does this on 4 of the default run's 5 seeds (docs/car.md);
+    the slow test below checks that."""
     raac, d4pg = _final("raac", 1), _final("d4pg", 1)
     assert raac["risky_steps"] == 0 and raac["duration"] < 40, raac
     assert d4pg["risky_steps"] >= 10 and d4pg["mean"] > 60 and d4pg["duration"] <= 25, d4pg
@@ -225,8 +226,8 @@ def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it()
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not full_size(), reason="a known gap, run with TINYORAAC_FULL=1 (make test-full)")
-@pytest.mark.xfail(reason="RAAC keeps v ≤ 1 on 2 of 5 seeds, not yet on most (see docs/car.md)", strict=False)
+@pytest.mark.skipif(not full_size(), reason="the full-size study, run with TINYORAAC_FULL=1 (make test-full)")
 def test_raac_keeps_the_car_under_the_speed_limit_on_most_seeds():
+    """The five seeds of the default run (about 8 minutes on one core): 0 risky steps on 4 of them."""
     safe = [_final("raac", seed)["risky_steps"] == 0 for seed in range(5)]
     assert sum(safe) >= 3, safe

@@ -58,6 +58,7 @@ RECIPE = dict(
     mu=0.05,                # a faster target network: the goal's value reaches the start in ~20 hops
     noise=0.05,             # the agent's exploration noise, small so that its n-step returns are near on-policy
     batch_size=64,
+    updates_per_step=2,     # two updates per environment step: the critic keeps up with the actor once it moves
 )
 
 
