@@ -206,7 +206,7 @@ def test_small_kappa_learns_the_binomial_tail_that_kappa_1_flattens():
 
 
 def _final(algo, seed):
-    """One run of the default car recipe (``car.CarConfig``, 12,000 steps, 22,000 updates), its greedy policy
+    """One run of the default car recipe (``car.CarConfig``, 16,000 steps, 30,000 updates), its greedy policy
     evaluated."""
     from tinyoraac import car, evaluate
     hist = online.train(car.CarConfig().run_config(algo, seed), car_env.make, car.S_MEAN, car.S_STD,
@@ -216,7 +216,7 @@ def _final(algo, seed):
 
 def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it():
     """Table 2's split, end to end, on seed 1 of the default run (python -m tinyoraac.car): RAAC saturates the
-    speed below 1 (0 risky steps in 35 time points; the paper: 0 and 33), D4PG accelerates through the limit
+    speed below 1 (0 risky steps in 34 time points; the paper: 0 and 33), D4PG accelerates through the limit
     (13 risky, 24 time points, as in the paper). RAAC does this on 4 of the default run's 5 seeds (docs/car.md);
     the slow test below checks that."""
     raac, d4pg = _final("raac", 1), _final("d4pg", 1)
@@ -228,6 +228,6 @@ def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it()
 @pytest.mark.slow
 @pytest.mark.skipif(not full_size(), reason="the full-size study, run with TINYORAAC_FULL=1 (make test-full)")
 def test_raac_keeps_the_car_under_the_speed_limit_on_most_seeds():
-    """The five seeds of the default run (about 8 minutes on one core): 0 risky steps on 4 of them."""
+    """The five seeds of the default run (about 10 minutes on one core): 0 risky steps on 4 of them."""
     safe = [_final("raac", seed)["risky_steps"] == 0 for seed in range(5)]
     assert sum(safe) >= 3, safe

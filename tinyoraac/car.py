@@ -76,7 +76,7 @@ class CarConfig:
     algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of online.ALGOS)
     seeds: tuple = (0, 1, 2, 3, 4)              # training seeds (the paper: 5)
     distortion: str = "cvar:0.1"                # RAAC's risk distortion (spec, file.py:fn or module:fn)
-    env_steps: int = 12000                      # environment interactions per run, warm-up included
+    env_steps: int = 16000                      # environment interactions per run, warm-up included
     warmup: int = 1000                          # warm-up steps: no updates yet (prefix, then the initial actor)
     eval_episodes: int = 200                    # evaluation episodes per final policy (paper: 1000 steps)
     workers: int = 2                            # parallel worker processes (one BLAS thread each)
