@@ -10,7 +10,7 @@ Columns, as in the paper (see ``envs/car.py`` for the conventions that reproduce
 undiscounted episode return; Risky Steps = time points of the trajectory s_0..s_T with v > 1; Total Steps =
 time points s_0..s_T, i.e. T + 1 for an episode of T steps (full throttle: 13 and 24).
 
-    python -m tinyoraac.car                        # 3 algorithms × 5 seeds, about 11 minutes on 2 cores
+    python -m tinyoraac.car                        # 3 algorithms × 5 seeds, about 15 minutes on 2 cores
     python -m tinyoraac.car --quick                # a smoke test in seconds (numbers meaningless)
     python -m tinyoraac.car --algos raac --distortion wang:-0.75 --seeds 0 1
     python -m tinyoraac.car --distortion my_risk.py:my_beta      # your distortion, for RAAC
