@@ -29,12 +29,12 @@ import numpy as np  # noqa: E402
 from autograd import grad  # noqa: E402
 
 from tinyoraac import car_exact, critic, metrics, nn  # noqa: E402
-from tinyoraac.car import S_MEAN  # noqa: E402
 from tinyoraac.envs import car as car_env  # noqa: E402
 
 GAMMA, SCALE, KAPPA, PENALTY, P_FINE = 0.99, 0.01, 0.01, car_env.FINE, car_env.FINE_PROB
 V_GRID = (0.8, 0.95, 1.0, 1.05, 1.1, 1.3)
-S_STD = np.array([1.25, 1.0], np.float32)   # the state scale of the figures in docs/car.md (car.S_STD is finer)
+S_MEAN = np.array([1.25, 1.0], np.float32)  # the state scaling of the figures in docs/car.md
+S_STD = np.array([1.25, 1.0], np.float32)   # (car.S_STD now scales v ten times finer)
 
 
 def coast(x: float, v: float) -> float:

@@ -113,7 +113,7 @@ def improvement(policy: Policy, actions=np.linspace(-1, 1, 21), gamma: float = 0
     for t in range(MAX_STEPS):
         a_pi = policy(x, v)
         here = stats(policy, x, v, None, gamma, alpha, t)[key]
-        vals = np.array([stats(policy, x, v, float(a), gamma, alpha, t)[key] for a in actions])   # (n_a,)
+        vals = action_profile(policy, x, v, actions, gamma, alpha, key, t)                        # (n_a,)
         rows.append({"t": t, "x": x, "v": v, "a": a_pi, "value": here, "best_a": float(actions[vals.argmax()]),
                      "best_value": float(vals.max()), "gain": float(vals.max() - here)})
         x, v = dynamics(x, v, a_pi)
@@ -132,14 +132,14 @@ def families(gamma: float = 0.99, alpha: float = 0.1, grid=(0.3, 0.5, 0.7, 0.9, 
 
 
 def action_profile(policy: Policy, x: float, v: float, actions=np.linspace(-1, 1, 201), gamma: float = 0.99,
-                   alpha: float = 0.1) -> np.ndarray:
-    """Exact CVaR_α of Z^π(s, a) (first a, then π) over a grid of actions: (n_a,).
+                   alpha: float = 0.1, key: str = "cvar", t0: int = 0) -> np.ndarray:
+    """Exact CVaR_α (``key="mean"``: mean) of Z^π(s, a) (first a, then π; at time t0) over a grid of actions: (n_a,).
 
     The return depends on the first action only through *when* the goal is reached and *which* steps are
     fined, both integers, so this is a step function of a: its derivative, the deterministic policy gradient's
     ∂Z/∂a, is 0 almost everywhere. An actor following a learned critic's ∂Z/∂a moves only because the critic
     smooths these steps."""
-    return np.array([stats(policy, x, v, float(a), gamma, alpha)["cvar"] for a in actions])
+    return np.array([stats(policy, x, v, float(a), gamma, alpha, t0)[key] for a in actions])
 
 
 def main(argv=None) -> None:
