@@ -27,6 +27,19 @@ def test_dense_equals_plain_numpy():
     np.testing.assert_allclose(nn.dense(x, W, b, False), x @ W + b)
 
 
+@pytest.mark.parametrize("activate", [False, True])
+def test_linear_takes_the_layer_whole_and_its_gradient_matches_finite_differences(activate):
+    """``linear(layer, x)`` is ``dense(x, W, b)``; its gradient with respect to the layer is a dict {W, b}."""
+    rng = np.random.default_rng(2)
+    x, layer = rng.normal(size=(4, 6, 3)), {"W": rng.normal(size=(3, 7)), "b": rng.normal(size=7)}
+    np.testing.assert_array_equal(nn.linear(layer, x, activate), nn.dense(x, layer["W"], layer["b"], activate))
+    f = lambda layer, x: nn.anp.sum(np.sin(np.arange(7.0)) * nn.linear(layer, x, activate))
+    check_grads(lambda layer: f(layer, x), modes=["rev"], order=1)(layer)
+    check_grads(lambda x: f(layer, x), modes=["rev"], order=1)(x)
+    g = grad(f)(layer, x)
+    assert set(g) == {"W", "b"} and g["W"].shape == (3, 7) and g["b"].shape == (7,)
+
+
 def test_relu_gradient_is_the_indicator():
     x = np.array([-2.0, -0.1, 0.3, 4.0])
     np.testing.assert_array_equal(grad(lambda x: nn.anp.sum(nn.relu(x) * 3.0))(x), [0, 0, 3, 3])
@@ -46,6 +59,25 @@ def test_adam_first_steps_by_hand():
     m_hat, v_hat = m / (1 - 0.9 ** 2), v / (1 - 0.999 ** 2)
     np.testing.assert_allclose(p["w"], np.array([0.9, -1.9]) - 0.1 * m_hat / (np.sqrt(v_hat) + 1e-8), rtol=1e-5)
     assert p["w"].dtype == np.float32
+
+
+def test_adam_moments_are_views_of_one_vector_and_a_bad_gradient_changes_nothing():
+    p = {"a": [np.ones((2, 3), np.float32)], "b": np.zeros(4, np.float32)}
+    opt = nn.Adam(p, lr=0.1)
+    opt.step(p, {"a": [np.full((2, 3), 2.0, np.float32)], "b": np.arange(4, dtype=np.float32)})
+    np.testing.assert_allclose(opt.m["a"][0], 0.2)                       # (1 − β₁)·g
+    np.testing.assert_allclose(opt.m["b"], 0.1 * np.arange(4))
+    np.testing.assert_allclose(opt._m, np.concatenate([np.full(6, 0.2), 0.1 * np.arange(4)]))
+    before = [x.copy() for _, x in nn.tree_leaves(p)] + [opt._m.copy(), opt._v.copy()]
+    with pytest.raises(FloatingPointError, match="NaN or inf"):
+        opt.step(p, {"a": [np.full((2, 3), np.nan, np.float32)], "b": np.zeros(4, np.float32)})
+    after = [x for _, x in nn.tree_leaves(p)] + [opt._m, opt._v]
+    assert all(np.array_equal(x, y) for x, y in zip(before, after)) and opt.t == 1
+    saved = nn.tree_map(np.copy, opt.state())
+    opt2 = nn.Adam(p, lr=0.1)
+    opt2.load_state(saved)                                               # copies into the views
+    np.testing.assert_array_equal(opt2._m, opt._m)
+    assert opt2.t == 1
 
 
 def test_adam_rejects_a_nonpositive_learning_rate():

@@ -25,7 +25,7 @@ import numpy as np
 from . import distortions, loop
 from .actor import init_actor, policy
 from .critic import critic, critic_loss, init_critic
-from .nn import F32, Adam, mean, polyak, tree_copy, tree_leaves
+from .nn import F32, Adam, mean, polyak, tree_copy
 from .utils import TinyOraacError, as_generator
 from .vae import init_vae, mode, sample, vae_loss
 
@@ -140,9 +140,10 @@ def _step(state: TrainState, name: str, loss_fn, *args) -> float:
     loss, grads = autograd.value_and_grad(loss_fn)(state.params[name], *args)
     if not np.isfinite(loss):
         raise FloatingPointError(f"the {name} loss is {loss} at step {state.step + 1}")
-    if not np.isfinite(sum(float(np.vdot(g, g)) for _, g in tree_leaves(grads))):  # one cheap pass per leaf
-        raise FloatingPointError(f"the {name} gradient has NaN or inf values at step {state.step + 1}")
-    state.opts[name].step(state.params[name], grads)
+    try:
+        state.opts[name].step(state.params[name], grads)   # checks the gradient first
+    except FloatingPointError:
+        raise FloatingPointError(f"the {name} gradient has NaN or inf values at step {state.step + 1}") from None
     return float(loss)
 
 

@@ -66,7 +66,7 @@ def init_moments(rng: np.random.Generator, S: int, A: int, width: int = 64) -> d
 def moments(params: dict, s, a):
     """Q(s, a), M(s, a): s (B, S), a (B, A) -> two (B,) arrays."""
     sa = anp.concatenate([s, a], axis=-1)                              # (B, S+A)
-    return mlp(params["q"], sa)[:, 0], mlp(params["m"], sa)[:, 0]
+    return anp.squeeze(mlp(params["q"], sa), -1), anp.squeeze(mlp(params["m"], sa), -1)
 
 
 def gaussian_cvar(q, m, alpha: float):
@@ -124,7 +124,10 @@ def _step(state, name, loss_fn, *args) -> float:
     loss, grads = autograd.value_and_grad(loss_fn)(state.params[name], *args)
     if not np.isfinite(loss):
         raise FloatingPointError(f"{name} loss is {loss} at step {state.step}")
-    state.opts[name].step(state.params[name], grads)
+    try:
+        state.opts[name].step(state.params[name], grads)   # checks the gradient first
+    except FloatingPointError:
+        raise FloatingPointError(f"the {name} gradient has NaN or inf values at step {state.step}") from None
     return float(loss)
 
 
