@@ -88,6 +88,42 @@ def test_n_step_stops_at_the_write_head_and_n_1_is_the_paper_target():
     np.testing.assert_allclose(one["r"], 2.0 ** one["s"][:, 0])
 
 
+def _n_step_by_a_plain_loop(buf, idx):
+    """The n-step return of each sampled row, one row and one step at a time: the reference for ``sample``."""
+    R, g, last = [], [], []
+    for t in idx:
+        ret, disc, j = float(buf.r[t]), buf.gamma, t
+        if not buf.end[t]:
+            for k in range(1, buf.n_step):
+                nxt = (t + k) % buf.size
+                if nxt == buf.i or not buf.agent[nxt]:
+                    break
+                ret, disc, j = ret + disc * buf.r[nxt], disc * buf.gamma, nxt
+                if buf.end[nxt]:
+                    break
+        R.append(ret), g.append(disc * (1 - buf.d[j])), last.append(j)
+    return np.array(R), np.array(g), np.array(last)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_n_step_sample_equals_a_plain_loop_on_random_buffers(seed):
+    """Random flags, sizes, n and a buffer that has wrapped round (or not): ``sample``'s vectorised returns are
+    the plain loop's."""
+    rng = np.random.default_rng(seed)
+    size, n = int(rng.integers(20, 200)), int(rng.integers(2, 25))
+    buf = online.ReplayBuffer(S=2, A=1, size=size, n_step=n, gamma=0.9)
+    for t in range(int(rng.integers(size // 2, 3 * size))):
+        buf.add(rng.normal(size=2), [0.0], float(rng.normal()), [t, 0], float(rng.random() < 0.05),
+                bool(rng.random() < 0.8), bool(rng.random() < 0.1))
+    b = buf.sample(np.random.default_rng(seed), 256, np.zeros(2, np.float32), np.ones(2, np.float32))
+    idx = np.random.default_rng(seed).integers(0, buf.n, 256)                 # the rows ``sample`` drew
+    R, g, last = _n_step_by_a_plain_loop(buf, idx)
+    np.testing.assert_allclose(b["r"], R, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(b["g"], g, rtol=1e-6)
+    np.testing.assert_array_equal(b["s2"][:, 0], buf.s2[last, 0])
+    np.testing.assert_array_equal(b["d"], buf.d[last])
+
+
 def test_update_with_the_one_step_discount_given_equals_the_default():
     """``g`` = γ(1 − d) in the batch must give bit-identical updates (RAAC and WCPG)."""
     rng = np.random.default_rng(0)

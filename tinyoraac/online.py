@@ -79,6 +79,7 @@ class OnlineConfig:
     n_actor_quantiles: int = 8          # K, distorted levels of the actor loss (paper: 8)
     kappa: float = 0.01                 # κ of the Huber loss in scaled reward units (0.01 = 1 reward unit)
     critic_width: int = 64              # d, the critic's embedding width (WCPG: hidden width of Q and M)
+    critic_merge: int | None = None     # n, the width of m_sa, ψ_τ and their product (RAAC, D4PG; None: d)
     actor_hidden: tuple = (64, 64)      # hidden layers of the actor
     lr_actor: float = 1e-3              # Adam learning rate of the actor
     lr_critic: float = 1e-3             # Adam learning rate of the critic(s)
@@ -109,6 +110,8 @@ class OnlineConfig:
                   n_actor_quantiles=self.n_actor_quantiles, kappa=self.kappa, critic_width=self.critic_width,
                   actor_hidden=tuple(self.actor_hidden), lr_actor=self.lr_actor, lr_critic=self.lr_critic,
                   normalize_states=False)
+        if self.algo in ("raac", "d4pg"):
+            kw["critic_merge"] = self.critic_merge
         if self.algo == "raac":
             kw["distortion"] = self.distortion
         elif self.algo == "d4pg":
@@ -147,18 +150,19 @@ class ReplayBuffer:
         if self.n_step == 1:
             return {"s": (self.s[idx] - s_mean) / s_std, "a": self.a[idx], "r": self.r[idx],  # (B, S) − (S,)
                     "s2": (self.s2[idx] - s_mean) / s_std, "d": self.d[idx]}
-        R, disc, last = self.r[idx].astype(np.float64), np.full(B, self.gamma), idx.copy()   # (B,) each
-        live = ~self.end[idx]                            # may the return go on past step k − 1?
-        for k in range(1, self.n_step):
-            j = (idx + k) % self.size
-            live &= (j != self.i) & self.agent[j]        # stop at the write head and before a prefix action
-            R += live * disc * self.r[j]
-            disc = np.where(live, disc * self.gamma, disc)
-            last = np.where(live, j, last)
-            live &= ~self.end[j]
+        J = (idx[:, None] + np.arange(self.n_step)) % self.size                 # (B, n): rows t, t+1, ..., t+n−1
+        # step k may follow step k − 1 if that did not end the episode, k is not the write head (not yet written)
+        # and k's action was the agent's (not a prefix or warm-up action)
+        go_on = ~self.end[J[:, :-1]] & (J[:, 1:] != self.i) & self.agent[J[:, 1:]]     # (B, n − 1)
+        live = np.logical_and.accumulate(go_on, axis=1)                      # (B, n − 1): r_{t+k} is in the return
+        gk = np.cumprod(np.full(self.n_step, self.gamma))                    # (n,) γ, γ², ..., γⁿ
+        terms = live * gk[:-1] * self.r[J[:, 1:]]                            # (B, n − 1) γᵏ r_{t+k}, or 0
+        R = np.cumsum(np.concatenate([self.r[idx, None].astype(np.float64), terms], 1), 1)[:, -1]  # (B,) in order
+        m = 1 + live.sum(1)                                                  # (B,) the return has m ≤ n rewards
+        last = J[np.arange(B), m - 1]                                        # (B,) bootstrap from this row's s'
         return {"s": (self.s[idx] - s_mean) / s_std, "a": self.a[idx], "r": R.astype(F32),
                 "s2": (self.s2[last] - s_mean) / s_std, "d": self.d[last],
-                "g": (disc * (1.0 - self.d[last])).astype(F32)}    # the bootstrap's discount γ^m (1 − d)
+                "g": (gk[m - 1] * (1.0 - self.d[last])).astype(F32)}    # the bootstrap's discount γ^m (1 − d)
 
 
 BUFFER_FIELDS = ("s", "a", "r", "s2", "d", "agent", "end")
