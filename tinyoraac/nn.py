@@ -9,7 +9,7 @@ count, and those of ``np.maximum`` / ``np.where`` build float64 masks. The diffe
 therefore uses upcast-safe forms only: ``np.sum(x) / x.size`` instead of ``np.mean``, :func:`relu` and
 :func:`dense` (primitives whose gradients we wrote) instead of ``np.maximum``, boolean masks multiplied in
 instead of ``np.where``; and never ``np.float64`` constants.
-``tests/test_dtypes.py`` traces the dtype of every intermediate value to hold this.
+``tests/test_losses.py`` traces the dtype of every intermediate value to hold this.
 
 Autograd's rules for differentiated code: no in-place assignment (``a[i] = ...``, ``a += b``), no ``A.dot(B)``
 (use ``A @ B``). Code that is *not* differentiated (Adam, Polyak) is in place for speed.
