@@ -87,6 +87,38 @@ def test_each_variant_trains_only_its_networks(algo, networks):
     assert a.shape == (3, 1) and np.all(np.abs(a) <= 1)
 
 
+@pytest.mark.parametrize("module", ["oraac", "wcpg"])
+def test_actor_every_k_steps_the_actor_and_its_target_on_every_kth_update_only(module):
+    """TD3's delayed policy updates: with actor_every = 3 the critic changes on every update, the actor and its
+    target on updates 3 and 6 only; with actor_every = 1 on every update."""
+    from tinyoraac import wcpg
+    mod = {"oraac": oraac, "wcpg": wcpg}[module]
+    data = risky_bandit(T=300)
+    rng = np.random.default_rng(0)
+
+    def changes(every):
+        cfg = mod.Config.preset("cpu", "raac" if module == "oraac" else "wcpg", **{**TINY, "actor_every": every})
+        state = mod.init(cfg, 2, 1, -1.0, 1.0, np.random.default_rng(0))
+        out = []
+        for _ in range(6):
+            before = {k: nn.tree_copy(v) for k, v in (("critic", state.params["critic"]),
+                                                      ("actor", state.params["actor"]),
+                                                      ("target", state.targets["actor"]))}
+            i = rng.integers(0, 300, 32)
+            batch = {"s": data["observations"][i], "a": data["actions"][i], "r": data["rewards"][i],
+                     "s2": data["next_observations"][i], "d": np.ones(32, np.float32)}
+            _, m = mod.update(state, batch, rng)
+            now = {"critic": state.params["critic"], "actor": state.params["actor"], "target": state.targets["actor"]}
+            out.append({k for k in now if any(not np.array_equal(x, y) for (_, x), (_, y) in
+                                              zip(nn.tree_leaves(now[k]), nn.tree_leaves(before[k])))}
+                       | ({"logged"} if "actor_loss" in m else set()))
+        return out
+    every3 = changes(3)
+    assert [("actor" in c, "target" in c, "logged" in c) for c in every3] == [(k % 3 == 2,) * 3 for k in range(6)]
+    assert all("critic" in c for c in every3)
+    assert all({"critic", "actor", "target", "logged"} <= c for c in changes(1))
+
+
 def test_actions_respect_asymmetric_bounds():
     cfg = oraac.Config(steps=3, **TINY)
     state = oraac.train(cfg, {**risky_bandit(T=300), "actions": np.full((300, 1), 0.4, "f4")}, low=0.0, high=0.5,
@@ -109,6 +141,7 @@ def test_presets_and_algorithms_by_name():
 @pytest.mark.parametrize("kw, message", [
     (dict(lr_critic=-1e-3), "lr_critic must be positive"), (dict(lam=-0.1), "lam"),
     (dict(distortion="cvar:1.5"), "alpha"), (dict(gamma=1.5), "gamma"), (dict(batch_size=0), "batch_size"),
+    (dict(actor_every=0), "actor_every"),
 ])
 def test_invalid_configuration_is_refused(kw, message):
     with pytest.raises(TinyOraacError, match=message):

@@ -6,6 +6,7 @@ One update (Algorithm 1, one iteration of the loop) on a batch of B transitions 
      differentiated function (the stop-gradient), with b' ~ VAE(s') for the target actor;
   3. actor step on L_actor (eq. 3.2) = −(1/K) Σ_k Z_w(s, π_θ(s); β(u_k)) (eq. 4), b ~ VAE(s);
   4. soft updates w' ← μw + (1 − μ)w', θ' ← μθ + (1 − μ)θ'.
+With ``actor_every`` = k > 1, steps 3 and θ' run on every k-th update only (TD3's delayed policy updates).
 
 The family, by configuration (Section 3.4 and 5):
   * O-RAAC  = the above with a risk distortion, e.g. ``cvar:0.1``;
@@ -47,6 +48,7 @@ class Config:
     n_quantiles: int = 32                          # N, quantile levels τ of the critic loss
     n_target_quantiles: int = 32                   # N', target quantile levels τ'
     n_actor_quantiles: int = 8                     # K, distorted levels of the actor loss (eq. 4)
+    actor_every: int = 1                           # the actor (and its target) steps on every this-many-th update
     kappa: float = 1.0                             # κ of the quantile Huber loss (eq. 2)
     critic_width: int = 64                         # d, embedding width of ψ_s, ψ_a, m_sa, ψ_τ
     critic_f_hidden: int = 32                      # hidden units of the critic's head f
@@ -89,7 +91,8 @@ class Config:
             raise TinyOraacError(f"lam (λ) must be ≥ 0, got {self.lam}")
         if not 0 <= self.gamma <= 1 or not 0 < self.mu <= 1:
             raise TinyOraacError(f"need 0 ≤ gamma ≤ 1 and 0 < mu ≤ 1, got gamma={self.gamma}, mu={self.mu}")
-        for name in ("batch_size", "n_quantiles", "n_target_quantiles", "n_actor_quantiles", "critic_width"):
+        for name in ("batch_size", "n_quantiles", "n_target_quantiles", "n_actor_quantiles", "critic_width",
+                     "actor_every"):
             if int(getattr(self, name)) < 1:
                 raise TinyOraacError(f"{name} must be at least 1, got {getattr(self, name)}")
         self.distortion = distortions.get(self.distortion)  # checked once, here
@@ -153,6 +156,11 @@ def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
     return -mean(critic(critic_params, s, a, tau_k))    # (B, K) -> scalar
 
 
+def _actor_turn(state: TrainState) -> bool:
+    """Does this update step the actor? Every ``actor_every``-th one (TD3's delayed policy updates; 1: all)."""
+    return (state.step + 1) % state.config.actor_every == 0
+
+
 def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[TrainState, dict]:
     """One iteration of Algorithm 1 on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised s).
 
@@ -178,15 +186,16 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
         target = (cfg.reward_scale * r)[:, None] + g[:, None] * z2                            # (B, 1) + (B, N')
         tau = rng.uniform(size=(B, cfg.n_quantiles)).astype(F32)                               # (B, N)
         metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, tau, target, cfg.kappa)
-        # 3. the actor, on the distorted quantiles of the updated critic
-        b = _behaviour(state, p.get("vae"), s, rng)
-        tau_k = distortions.sample_tau(cfg.distortion, rng, (B, cfg.n_actor_quantiles))      # (B, K)
-        metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, tau_k, cfg.lam,
-                                      state.low, state.high)
+        # 3. the actor, on the distorted quantiles of the updated critic (every actor_every-th update)
+        if _actor_turn(state):
+            b = _behaviour(state, p.get("vae"), s, rng)
+            tau_k = distortions.sample_tau(cfg.distortion, rng, (B, cfg.n_actor_quantiles))  # (B, K)
+            metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, tau_k, cfg.lam,
+                                          state.low, state.high)
+            polyak(state.targets["actor"], p["actor"], cfg.mu)
         metrics["z_target_mean"] = float(np.mean(target)) / cfg.reward_scale
-        # 4. soft updates of the two target networks
+        # 4. soft update of the critic's target network (the actor's is in step 3)
         polyak(state.targets["critic"], p["critic"], cfg.mu)
-        polyak(state.targets["actor"], p["actor"], cfg.mu)
     state.step += 1
     return state, metrics
 

@@ -147,14 +147,15 @@ def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tu
     q2, m2 = moments(state.targets["critic"], s2, a2)                                      # (B,), (B,)
     y_q, y_m = bellman_targets(r, d, q2, m2, cfg.gamma, batch.get("g"))
     metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, y_q, y_m)
-    # 3. the actor, on the Gaussian CVaR of the updated critic
-    b = sample(p["vae"], s, rng, state.low, state.high) if cfg.use_vae else None
-    metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, cfg.alpha, cfg.lam,
-                                  state.low, state.high)
+    # 3. the actor, on the Gaussian CVaR of the updated critic (every actor_every-th update)
+    if oraac._actor_turn(state):
+        b = sample(p["vae"], s, rng, state.low, state.high) if cfg.use_vae else None
+        metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, cfg.alpha, cfg.lam,
+                                      state.low, state.high)
+        polyak(state.targets["actor"], p["actor"], cfg.mu)
     metrics["z_target_mean"] = float(np.mean(y_q)) / cfg.reward_scale
-    # 4. soft updates
+    # 4. soft update of the critic's target network (the actor's is in step 3)
     polyak(state.targets["critic"], p["critic"], cfg.mu)
-    polyak(state.targets["actor"], p["actor"], cfg.mu)
     state.step += 1
     return state, metrics
 
