@@ -69,6 +69,7 @@ class OnlineConfig:
     actor_zero_init: bool = True        # start the actor at the centre of the action box (output layer zeroed)
     updates_per_step: int = 1           # gradient updates per environment step after the warm-up
     actor_delay: int = 0                # the actor is frozen (learning rate 0) for the first this many updates
+    actor_every: int = 1                # the actor steps on every this-many-th update (TD3's policy delay; 1: all)
     buffer_size: int = 100_000          # replay buffer capacity (oldest transitions are overwritten)
     distortion: object = "cvar:0.1"     # RAAC's risk distortion (any spec of tinyoraac.distortions)
     alpha: float = 0.1                  # WCPG's CVaR level
@@ -107,6 +108,7 @@ class OnlineConfig:
         _, cls, preset = ALGOS[self.algo]
         kw = dict(seed=self.seed, gamma=self.gamma, mu=self.mu, reward_scale=self.reward_scale,
                   batch_size=self.batch_size, n_quantiles=self.n_quantiles, n_target_quantiles=self.n_quantiles,
+                  actor_every=self.actor_every,
                   n_actor_quantiles=self.n_actor_quantiles, kappa=self.kappa, critic_width=self.critic_width,
                   actor_hidden=tuple(self.actor_hidden), lr_actor=self.lr_actor, lr_critic=self.lr_critic,
                   normalize_states=False)
