@@ -1,0 +1,83 @@
+"""Milliseconds per update of the car's three agents (RAAC, D4PG, WCPG at ``car.RECIPE``), and what a run costs.
+
+    python benchmarks/bench_car.py            # 5 blocks of 400 updates per agent
+    python benchmarks/bench_car.py --quick    # 5 blocks of 40
+
+``python -m tinyoraac.car`` spends almost all of its time in ``module.update`` (two per environment step, 30,000
+per run) and the n-step ``ReplayBuffer.sample`` before each. This prints the median time of each over repeated
+blocks on one BLAS thread, the projected seconds of one run's updates, and the machine's load average (another
+job on these shared 2-core machines slows every figure: compare figures from one run, and runs of this script
+on two versions of the code back to back).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+from tinyoraac import one_blas_thread
+
+one_blas_thread()
+
+import numpy as np  # noqa: E402
+
+from tinyoraac import car, online  # noqa: E402
+from tinyoraac.envs import car as car_env  # noqa: E402
+
+
+def filled_buffer(rc: online.OnlineConfig, steps: int, rng) -> online.ReplayBuffer:
+    """A replay buffer as the recipe fills it: prefix episodes of the car with random throttles."""
+    env, buf = car_env.make(), online.ReplayBuffer(2, 1, rc.buffer_size, rc.n_step, rc.gamma)
+    obs, _ = env.reset(seed=0)
+    plen, n = car.drive_to_random_speed(rng)[1], 0
+    for _ in range(steps):
+        a = np.clip(rng.normal(0.5, 0.5, 1), -1, 1).astype(np.float32)
+        obs2, r, term, trunc, _ = env.step(a)
+        n += 1
+        end = term or trunc or n >= plen + rc.explore_len
+        buf.add(obs, a, r, obs2, float(term), n > plen, end)
+        obs = obs2
+        if end:
+            (obs, _), plen, n = env.reset(), car.drive_to_random_speed(rng)[1], 0
+    return buf
+
+
+def median_ms(fn, iters: int, blocks: int = 5) -> float:
+    fn()
+    times = []
+    for _ in range(blocks):
+        t0 = time.perf_counter()
+        for _ in range(iters):
+            fn()
+        times.append((time.perf_counter() - t0) / iters)
+    return 1000 * float(np.median(times))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer updates per block")
+    args = ap.parse_args()
+    iters = 40 if args.quick else 400
+    cfg = car.CarConfig()
+    print(f"car agents at car.RECIPE (B={car.RECIPE['batch_size']}, n-step {car.RECIPE['n_step']}); median of 5 blocks "
+          f"of {iters}; BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS')}; load average before: "
+          f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"{'agent':<6} {'update ms':>9} {'sample ms':>9} {'run s':>7}   (run: {cfg.env_steps - cfg.warmup} steps × "
+          f"{car.RECIPE['updates_per_step']} × (update + sample))")
+    for algo in cfg.algos:
+        rc = cfg.run_config(algo, 0)
+        rng = np.random.default_rng(0)
+        module = online.ALGOS[algo][0]
+        state = module.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), rng, car.S_MEAN, car.S_STD)
+        buf = filled_buffer(rc, 5000, rng)
+        batches = [buf.sample(rng, rc.batch_size, state.s_mean, state.s_std) for _ in range(16)]
+        i = iter(range(10 ** 9))
+        up = median_ms(lambda: module.update(state, batches[next(i) % 16], rng), iters)
+        sa = median_ms(lambda: buf.sample(rng, rc.batch_size, state.s_mean, state.s_std), iters)
+        n = (cfg.env_steps - cfg.warmup) * rc.updates_per_step
+        print(f"{algo:<6} {up:>9.2f} {sa:>9.3f} {n * (up + sa) / 1000:>7.0f}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
