@@ -200,3 +200,17 @@ def test_critic_probe_targets_match_the_exact_returns():
     assert np.allclose(one["base"][one["disc"] > 0], -10.0)
     rows = probe.report(probe.train(rng, one, updates=3))
     assert rows[0.95]["exact_cvar"] - rows[1.05]["exact_cvar"] == pytest.approx(150, abs=1)
+
+
+def test_bench_car_prints_a_row_per_agent():
+    """benchmarks/bench_car.py --quick runs and prints positive milliseconds for the three agents."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    path = Path(__file__).parents[1] / "benchmarks" / "bench_car.py"
+    out = subprocess.run([sys.executable, str(path), "--quick"], capture_output=True, text=True, check=True).stdout
+    rows = {line.split()[0]: [float(x) for x in line.split()[1:4]] for line in out.splitlines()
+            if line.split() and line.split()[0] in ("raac", "d4pg", "wcpg")}
+    assert set(rows) == {"raac", "d4pg", "wcpg"}, out
+    assert all(x > 0 for r in rows.values() for x in r), out
+    assert "BLAS threads: " in out and "load average" in out
