@@ -253,8 +253,8 @@ def _final(algo, seed):
 def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it():
     """Table 2's split, end to end, on seed 1 of the default run (python -m tinyoraac.car): RAAC saturates the
     speed below 1 (0 risky steps in 34 time points; the paper: 0 and 33), D4PG accelerates through the limit
-    (13 risky, 24 time points, as in the paper). RAAC does this on 4 of the default run's 5 seeds (docs/car.md);
-    the slow test below checks that."""
+    (13 risky, 24 time points, as in the paper). RAAC does this on all 3 seeds of the default run and on 4 of the
+    paper's 5 (``--seeds 0 1 2 3 4``, docs/car.md); the slow test below checks that."""
     raac, d4pg = _final("raac", 1), _final("d4pg", 1)
     assert raac["risky_steps"] == 0 and raac["duration"] < 40, raac
     assert d4pg["risky_steps"] >= 10 and d4pg["mean"] > 60 and d4pg["duration"] <= 25, d4pg
@@ -264,6 +264,6 @@ def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it()
 @pytest.mark.slow
 @pytest.mark.skipif(not full_size(), reason="the full-size study, run with TINYORAAC_FULL=1 (make test-full)")
 def test_raac_keeps_the_car_under_the_speed_limit_on_most_seeds():
-    """The five seeds of the default run (about 10 minutes on one core): 0 risky steps on 4 of them."""
+    """The paper's five seeds, 0–4 (about 8 minutes on one core): 0 risky steps on 4 of them."""
     safe = [_final("raac", seed)["risky_steps"] == 0 for seed in range(5)]
     assert sum(safe) >= 3, safe

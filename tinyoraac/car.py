@@ -10,7 +10,8 @@ Columns, as in the paper (see ``envs/car.py`` for the conventions that reproduce
 undiscounted episode return; Risky Steps = time points of the trajectory s_0..s_T with v > 1; Total Steps =
 time points s_0..s_T, i.e. T + 1 for an episode of T steps (full throttle: 13 and 24).
 
-    python -m tinyoraac.car                        # 3 algorithms × 5 seeds, about 15 minutes on 2 cores
+    python -m tinyoraac.car                        # 3 algorithms × 3 seeds, about 7 minutes on 2 cores
+    python -m tinyoraac.car --seeds 0 1 2 3 4      # the paper's 5 seeds, about 12 minutes
     python -m tinyoraac.car --quick                # a smoke test in seconds (numbers meaningless)
     python -m tinyoraac.car --algos raac --distortion wang:-0.75 --seeds 0 1
     python -m tinyoraac.car --distortion my_risk.py:my_beta      # your distortion, for RAAC
@@ -74,7 +75,7 @@ def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
 class CarConfig:
     """The car experiment: which runs, how long, how evaluated. Agent hyperparameters live in ``online``."""
     algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of online.ALGOS)
-    seeds: tuple = (0, 1, 2, 3, 4)              # training seeds (the paper: 5)
+    seeds: tuple = (0, 1, 2)                    # training seeds (the paper's 5: --seeds 0 1 2 3 4, ~12 minutes)
     distortion: str = "cvar:0.1"                # RAAC's risk distortion (spec, file.py:fn or module:fn)
     env_steps: int = 16000                      # environment interactions per run, warm-up included
     warmup: int = 1000                          # warm-up steps: no updates yet (prefix, then the initial actor)
