@@ -173,7 +173,7 @@ class Adam:
 
     The moments m, v are pytrees shaped like the parameters, but their leaves are views into two flat
     vectors, so that a step is a dozen whole-network array operations instead of ten per leaf (the same
-    numbers, elementwise, in a third of the time for the car's critic).
+    numbers, elementwise).
     """
 
     def __init__(self, params, lr: float, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8):

@@ -156,7 +156,7 @@ def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
     return -mean(critic(critic_params, s, a, tau_k))    # (B, K) -> scalar
 
 
-def _actor_turn(state: TrainState) -> bool:
+def actor_turn(state: TrainState) -> bool:
     """Does this update step the actor? Every ``actor_every``-th one (TD3's delayed policy updates; 1: all)."""
     return (state.step + 1) % state.config.actor_every == 0
 
@@ -187,7 +187,7 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
         tau = rng.uniform(size=(B, cfg.n_quantiles)).astype(F32)                               # (B, N)
         metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, tau, target, cfg.kappa)
         # 3. the actor, on the distorted quantiles of the updated critic (every actor_every-th update)
-        if _actor_turn(state):
+        if actor_turn(state):
             b = _behaviour(state, p.get("vae"), s, rng)
             tau_k = distortions.sample_tau(cfg.distortion, rng, (B, cfg.n_actor_quantiles))  # (B, K)
             metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, tau_k, cfg.lam,

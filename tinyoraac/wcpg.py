@@ -148,7 +148,7 @@ def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tu
     y_q, y_m = bellman_targets(r, d, q2, m2, cfg.gamma, batch.get("g"))
     metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, y_q, y_m)
     # 3. the actor, on the Gaussian CVaR of the updated critic (every actor_every-th update)
-    if oraac._actor_turn(state):
+    if oraac.actor_turn(state):
         b = sample(p["vae"], s, rng, state.low, state.high) if cfg.use_vae else None
         metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, cfg.alpha, cfg.lam,
                                       state.low, state.high)
