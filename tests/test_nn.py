@@ -1,4 +1,4 @@
-"""The toolkit: the dense primitive's gradient, Adam by hand, Polyak, files."""
+"""The toolkit: the dense-layer primitive's gradient, Adam by hand, Polyak, files."""
 import numpy as np
 import pytest
 from autograd import grad
@@ -10,34 +10,23 @@ from tinyoraac.utils import TinyOraacError
 
 @pytest.mark.parametrize("activate", [False, True])
 @pytest.mark.parametrize("shape", [(5, 3), (4, 6, 3)])
-def test_dense_gradient_matches_finite_differences(activate, shape):
+def test_linear_gradient_matches_finite_differences(activate, shape):
+    """With respect to x and to the layer, whose gradient is a dict {W, b}."""
     rng = np.random.default_rng(0)
     x = rng.normal(size=shape)  # float64 so finite differences are accurate
-    W, b = rng.normal(size=(3, 7)), rng.normal(size=7)
-    f = lambda x, W, b: nn.anp.sum(np.sin(np.arange(7.0)) * nn.dense(x, W, b, activate))
-    check_grads(lambda x: f(x, W, b), modes=["rev"], order=1)(x)
-    check_grads(lambda W: f(x, W, b), modes=["rev"], order=1)(W)
-    check_grads(lambda b: f(x, W, b), modes=["rev"], order=1)(b)
-
-
-def test_dense_equals_plain_numpy():
-    rng = np.random.default_rng(1)
-    x, W, b = rng.normal(size=(4, 3)), rng.normal(size=(3, 2)), rng.normal(size=2)
-    np.testing.assert_allclose(nn.dense(x, W, b, True), np.maximum(x @ W + b, 0))
-    np.testing.assert_allclose(nn.dense(x, W, b, False), x @ W + b)
-
-
-@pytest.mark.parametrize("activate", [False, True])
-def test_linear_takes_the_layer_whole_and_its_gradient_matches_finite_differences(activate):
-    """``linear(layer, x)`` is ``dense(x, W, b)``; its gradient with respect to the layer is a dict {W, b}."""
-    rng = np.random.default_rng(2)
-    x, layer = rng.normal(size=(4, 6, 3)), {"W": rng.normal(size=(3, 7)), "b": rng.normal(size=7)}
-    np.testing.assert_array_equal(nn.linear(layer, x, activate), nn.dense(x, layer["W"], layer["b"], activate))
+    layer = {"W": rng.normal(size=(3, 7)), "b": rng.normal(size=7)}
     f = lambda layer, x: nn.anp.sum(np.sin(np.arange(7.0)) * nn.linear(layer, x, activate))
-    check_grads(lambda layer: f(layer, x), modes=["rev"], order=1)(layer)
     check_grads(lambda x: f(layer, x), modes=["rev"], order=1)(x)
+    check_grads(lambda layer: f(layer, x), modes=["rev"], order=1)(layer)       # W and b at once
     g = grad(f)(layer, x)
     assert set(g) == {"W", "b"} and g["W"].shape == (3, 7) and g["b"].shape == (7,)
+
+
+def test_linear_equals_plain_numpy():
+    rng = np.random.default_rng(1)
+    x, W, b = rng.normal(size=(4, 3)), rng.normal(size=(3, 2)), rng.normal(size=2)
+    np.testing.assert_allclose(nn.linear({"W": W, "b": b}, x, True), np.maximum(x @ W + b, 0))
+    np.testing.assert_allclose(nn.linear({"W": W, "b": b}, x, False), x @ W + b)
 
 
 def test_relu_gradient_is_the_indicator():

@@ -7,7 +7,7 @@ Float32, forward *and* backward. Under NumPy 2 (NEP 50) a Python float times a f
 but some autograd gradient rules silently build float64 arrays: the vjp of ``np.mean`` divides by a float64
 count, and those of ``np.maximum`` / ``np.where`` build float64 masks. The differentiated code in tinyoraac
 therefore uses upcast-safe forms only: ``np.sum(x) / x.size`` instead of ``np.mean``, :func:`relu` and
-:func:`dense` (primitives whose gradients we wrote) instead of ``np.maximum``, boolean masks multiplied in
+:func:`linear` (primitives whose gradients we wrote) instead of ``np.maximum``, boolean masks multiplied in
 instead of ``np.where``; and never ``np.float64`` constants.
 ``tests/test_losses.py`` traces the dtype of every intermediate value to hold this.
 
@@ -90,54 +90,21 @@ def relu(x):
 defvjp(relu, lambda ans, x: lambda g: g * (ans > 0))
 
 
-def _dense(x, W, b, activate):
-    out = np.matmul(x, W)                                           # (..., n_in) @ (n_in, n_out)
-    out += b                                                        # (..., n_out) + (n_out,)
+@primitive
+def linear(layer: dict, x, activate: bool = False):
+    """The layer ``{"W", "b"}`` applied to x (..., n_in) -> (..., n_out): ``relu?(x @ W + b)``.
+
+    A single autograd primitive with the hand-written gradient below (checked against finite differences in
+    ``tests/test_nn.py``). Fusing matmul, bias and ReLU makes one node and one output array instead of four,
+    which matters when x is the (B, N, d) quantile embedding of the critic. The layer enters whole and its
+    gradient is the dict ``{"W": dW, "b": db}``, so autograd does not trace the look-ups ``layer["W"]`` and
+    ``layer["b"]``, each a node of its own with a container gradient (a critic update about 15% faster).
+    """
+    out = np.matmul(x, layer["W"])                                  # (..., n_in) @ (n_in, n_out)
+    out += layer["b"]                                               # (..., n_out) + (n_out,)
     if activate:
         np.maximum(out, 0, out=out)
     return out
-
-
-def _dense_grads(g, ans, x, W, activate, want):
-    """dL/dx, dL/dW, dL/db of ``relu?(x @ W + b)`` for the upstream gradient g; only those in ``want``."""
-    if activate:
-        g = g * (ans > 0)                                           # back through the ReLU
-    g2 = g.reshape(-1, g.shape[-1])                                 # (M, n_out), M = prod of leading dims
-    grads = {"x": lambda: (g2 @ W.T).reshape(x.shape),              # dL/dx  (..., n_in), one 2-D matmul
-             "W": lambda: x.reshape(-1, x.shape[-1]).T @ g2,        # dL/dW  (n_in, n_out)
-             "b": lambda: g2.sum(axis=0)}                           # dL/db  (n_out,)
-    return {k: grads[k]() for k in want}
-
-
-@primitive
-def dense(x, W, b, activate: bool = False):
-    """One dense layer, ``relu?(x @ W + b)``: x (..., n_in), W (n_in, n_out), b (n_out,) -> (..., n_out).
-
-    A single autograd primitive with the hand-written gradient of :func:`_dense_grads` (checked against finite
-    differences in ``tests/test_nn.py``). Fusing matmul, bias and ReLU makes one node and one output array
-    instead of four, which matters when x is the (B, N, d) quantile embedding of the critic.
-    """
-    return _dense(x, W, b, activate)
-
-
-def _dense_vjp(argnums, ans, args, kwargs):
-    x, W, activate = args[0], args[1], args[3] if len(args) > 3 else kwargs.get("activate", False)
-    want = [("x", "W", "b")[i] for i in argnums]
-    return lambda g: list(_dense_grads(g, ans, x, W, activate, want).values())
-
-
-defvjp_argnums(dense, _dense_vjp)
-
-
-@primitive
-def linear(layer: dict, x, activate: bool = False):
-    """The layer ``{"W", "b"}`` applied to x (..., n_in) -> (..., n_out), with a ReLU if ``activate``.
-
-    :func:`dense` with the layer passed whole: the primitive's gradient is the dict ``{"W": dW, "b": db}``,
-    so autograd does not trace the two look-ups ``layer["W"]``, ``layer["b"]``, each a node of its own with a
-    container gradient (this makes a critic update about 15% faster; the numbers are the same).
-    """
-    return _dense(x, layer["W"], layer["b"], activate)
 
 
 def _linear_vjp(argnums, ans, args, kwargs):
@@ -145,8 +112,13 @@ def _linear_vjp(argnums, ans, args, kwargs):
     activate = args[2] if len(args) > 2 else kwargs.get("activate", False)
 
     def vjp(g):
-        d = _dense_grads(g, ans, x, layer["W"], activate, ["W", "b"] * (0 in argnums) + ["x"] * (1 in argnums))
-        return [{"W": d["W"], "b": d["b"]} if i == 0 else d["x"] for i in argnums]
+        if activate:
+            g = g * (ans > 0)                                       # back through the ReLU
+        g2 = g.reshape(-1, g.shape[-1])                             # (M, n_out), M = prod of leading dims
+        grads = {0: lambda: {"W": x.reshape(-1, x.shape[-1]).T @ g2,  # dL/dW  (n_in, n_out)
+                             "b": g2.sum(axis=0)},                  # dL/db  (n_out,)
+                 1: lambda: (g2 @ layer["W"].T).reshape(x.shape)}   # dL/dx  (..., n_in), one 2-D matmul
+        return [grads[i]() for i in argnums]                        # only what autograd asks for
     return vjp
 
 
