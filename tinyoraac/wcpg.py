@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import autograd
 import autograd.numpy as anp
 import numpy as np
 
@@ -31,6 +30,7 @@ from . import oraac
 from .actor import init_actor, policy
 from .distortions import normal_pdf, normal_ppf
 from .nn import F32, Adam, init_mlp, mean, mlp, polyak, tree_copy
+from .oraac import _step  # value_and_grad, NaN checks of loss and gradient, one Adam step
 from .utils import TinyOraacError, as_generator
 from .vae import init_vae, sample, vae_loss
 
@@ -118,17 +118,6 @@ def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None
     return oraac.TrainState(config, params, {k: tree_copy(params[k]) for k in ("critic", "actor")}, opts, low,
                             high, np.zeros(S, F32) if s_mean is None else np.asarray(s_mean, F32),
                             np.ones(S, F32) if s_std is None else np.asarray(s_std, F32))
-
-
-def _step(state, name, loss_fn, *args) -> float:
-    loss, grads = autograd.value_and_grad(loss_fn)(state.params[name], *args)
-    if not np.isfinite(loss):
-        raise FloatingPointError(f"{name} loss is {loss} at step {state.step}")
-    try:
-        state.opts[name].step(state.params[name], grads)   # checks the gradient first
-    except FloatingPointError:
-        raise FloatingPointError(f"the {name} gradient has NaN or inf values at step {state.step}") from None
-    return float(loss)
 
 
 def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tuple[oraac.TrainState, dict]:
