@@ -17,13 +17,16 @@ levels, never tiled to B·N rows as in the authors' code. That alone halves the 
 arrays get new axes with ``expand_dims`` / ``squeeze`` rather than by indexing (``u1[:, None]``): the gradient
 of an index scatters into a fresh array of zeros with ``np.add.at``, that of ``expand_dims`` is a reshape
 (same numbers, an actor update 20% faster on the car).
+
+Every function also takes a *population* (``tinyoraac.population``): parameters stacked on a first axis P and
+inputs (P, B, ...); shapes below are one agent's, and axes are counted from the end so that both work.
 """
 from __future__ import annotations
 
 import autograd.numpy as anp
 import numpy as np
 
-from .nn import F32, init_linear, init_mlp, linear, mlp
+from .nn import F32, agent_mean, init_linear, init_mlp, linear, mlp
 
 N_COS = 16  # number of cosine basis functions of ψ_τ (Appendix, following Dabney et al. 2018)
 
@@ -51,9 +54,9 @@ def embed_sa(params: dict, s, a):
 
 def quantiles_from_embedding(params: dict, u1, tau):
     """Z for a precomputed u₁ (B, n) at levels tau (B, N) -> (B, N)."""
-    n_cos = params["psi_tau"]["W"].shape[0]
+    n_cos = params["psi_tau"]["W"].shape[-2]
     u2 = linear(params["psi_tau"], cosine_features(tau, n_cos), True)  # (B, N, n)
-    h = anp.expand_dims(u1, 1) * u2                                    # (B, 1, n) * (B, N, n) -> (B, N, n)
+    h = anp.expand_dims(u1, -2) * u2                                   # (B, 1, n) * (B, N, n) -> (B, N, n)
     return anp.squeeze(mlp(params["f"], h), -1)                        # (B, N, 1) -> (B, N)
 
 
@@ -67,7 +70,7 @@ def critic(params: dict, s, a, tau):
 # ---------------------------------------------------------------------------------------------------------------
 def td_errors(target, z):
     """δ_{τ_i, τ'_j} = [r + γ Z'(s', a'; τ'_j)] − Z(s, a; τ_i) (eq. 1): target (B, N'), z (B, N) -> (B, N, N')."""
-    return target[:, None, :] - anp.expand_dims(z, 2)  # (B, 1, N') − (B, N, 1) -> (B, N, N')
+    return target[..., None, :] - anp.expand_dims(z, -1)  # (B, 1, N') − (B, N, 1) -> (B, N, N')
 
 
 def quantile_huber(delta, tau, kappa: float = 1.0):
@@ -80,7 +83,7 @@ def quantile_huber(delta, tau, kappa: float = 1.0):
     abs_delta = anp.abs(delta)
     small = abs_delta <= kappa                                         # (B, N, N') bool, constant
     huber = small * (delta * delta * (0.5 / kappa)) + (~small) * (abs_delta - 0.5 * kappa)
-    weight = anp.abs(tau[:, :, None] - (delta < 0))                    # (B, N, 1) − (B, N, N') -> (B, N, N')
+    weight = anp.abs(tau[..., None] - (delta < 0))                     # (B, N, 1) − (B, N, N') -> (B, N, N')
     return weight * huber
 
 
@@ -92,4 +95,4 @@ def critic_loss(params: dict, s, a, tau, target, kappa: float = 1.0):
     """
     delta = td_errors(target, critic(params, s, a, tau))              # (B, N, N')
     per_pair = quantile_huber(delta, tau, kappa)                      # (B, N, N')
-    return anp.sum(per_pair) / per_pair.size                          # mean over b, i, j (eq. 3)
+    return agent_mean(per_pair, 3)                                    # mean over b, i, j (eq. 3)

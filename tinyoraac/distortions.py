@@ -39,7 +39,7 @@ from typing import Callable
 
 import numpy as np
 
-from .utils import TinyOraacError
+from .utils import TinyOraacError, uniform
 
 
 class DistortionError(TinyOraacError):
@@ -283,6 +283,6 @@ def check(beta: Callable, name: str = "distortion", tol: float = 1e-6) -> None:
 
 
 def sample_tau(distortion, rng: np.random.Generator, shape) -> np.ndarray:
-    """τ_k = β(u_k) with u_k ~ U(0, 1): the K actor quantiles of eq. 4, float32 of the given shape."""
-    u = rng.uniform(size=shape).astype(np.float32)
-    return distortion(u)
+    """τ_k = β(u_k) with u_k ~ U(0, 1): the K actor quantiles of eq. 4, float32 of the given shape (a list of
+    generators, a population's, gives (P, *shape): ``utils.uniform``)."""
+    return distortion(uniform(rng, shape))

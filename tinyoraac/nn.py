@@ -99,27 +99,43 @@ def linear(layer: dict, x, activate: bool = False):
     which matters when x is the (B, N, d) quantile embedding of the critic. The layer enters whole and its
     gradient is the dict ``{"W": dW, "b": db}``, so autograd does not trace the look-ups ``layer["W"]`` and
     ``layer["b"]``, each a node of its own with a container gradient (a critic update about 15% faster).
+
+    A *population* (``tinyoraac.population``: P networks trained as one) stacks every leaf on a new first
+    axis, W (P, n_in, n_out) and b (P, n_out), and x is (P, ..., n_in): agent p's inputs meet agent p's weights.
     """
-    out = np.matmul(x, layer["W"])                                  # (..., n_in) @ (n_in, n_out)
-    out += layer["b"]                                               # (..., n_out) + (n_out,)
+    W = layer["W"]
+    rows = x.reshape(W.shape[:-2] + (-1, x.shape[-1]))              # (M, n_in), or (P, M, n_in)
+    out = np.matmul(rows, W)                                        # (M, n_out), or (P, M, n_out)
+    out += layer["b"][..., None, :]                                 # + (1, n_out), or + (P, 1, n_out)
     if activate:
         np.maximum(out, 0, out=out)
-    return out
+    return out.reshape(x.shape[:-1] + W.shape[-1:])                 # (..., n_out)
 
 
 def _linear_vjp(argnums, ans, args, kwargs):
     layer, x = args[0], args[1]
     activate = args[2] if len(args) > 2 else kwargs.get("activate", False)
+    W = layer["W"]
 
     def vjp(g):
         if activate:
             g = g * (ans > 0)                                       # back through the ReLU
-        g2 = g.reshape(-1, g.shape[-1])                             # (M, n_out), M = prod of leading dims
-        grads = {0: lambda: {"W": x.reshape(-1, x.shape[-1]).T @ g2,  # dL/dW  (n_in, n_out)
-                             "b": g2.sum(axis=0)},                  # dL/db  (n_out,)
-                 1: lambda: (g2 @ layer["W"].T).reshape(x.shape)}   # dL/dx  (..., n_in), one 2-D matmul
+        g2 = g.reshape(W.shape[:-2] + (-1, g.shape[-1]))            # (M, n_out) [or (P, M, n_out)], M rows
+        grads = {0: lambda: {"W": np.matmul(np.swapaxes(x.reshape(W.shape[:-2] + (-1, x.shape[-1])), -1, -2),
+                                            g2),                    # dL/dW  (n_in, n_out)
+                             "b": g2.sum(axis=-2)},                 # dL/db  (n_out,)
+                 1: lambda: _times_transpose(g2, W).reshape(x.shape)}  # dL/dx  (..., n_in)
         return [grads[i]() for i in argnums]                        # only what autograd asks for
     return vjp
+
+
+def _times_transpose(g, W):
+    """g @ Wᵀ: (M, n_out) @ (n_out, n_in) [or stacked]. A scalar output (n_out = 1, the critic's head) makes it an
+    outer product, which BLAS does 5× slower than the elementwise product that gives the same numbers (each
+    entry is one product g_i·w_j either way)."""
+    if W.shape[-1] == 1:
+        return g * np.swapaxes(W, -1, -2)                           # (M, 1) * (1, n_in)
+    return np.matmul(g, np.swapaxes(W, -1, -2))
 
 
 defvjp_argnums(linear, _linear_vjp)
@@ -135,6 +151,13 @@ def mlp(params: list[dict], x, activate_last: bool = False):
 def mean(x):
     """``np.mean`` whose gradient stays float32: sum / size."""
     return anp.sum(x) / x.size
+
+
+def agent_mean(x, k: int):
+    """The mean over the last ``k`` axes, float32-safe: a scalar for one agent's (B, ...) array, one value per
+    agent, (P,), for a population's (P, B, ...) one (``tinyoraac.population``). Bit for bit ``mean`` for one agent."""
+    axes = tuple(range(-k, 0))
+    return anp.sum(x, axis=axes) / int(np.prod(x.shape[-k:]))
 
 
 # ---------------------------------------------------------------------------------------------------------------

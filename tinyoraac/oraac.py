@@ -26,8 +26,8 @@ import numpy as np
 from . import distortions, loop
 from .actor import init_actor, policy
 from .critic import critic, critic_loss, init_critic
-from .nn import F32, Adam, mean, polyak, tree_copy
-from .utils import TinyOraacError, as_generator
+from .nn import F32, Adam, agent_mean, polyak, tree_copy
+from .utils import TinyOraacError, as_generator, uniform
 from .vae import init_vae, mode, sample, vae_loss
 
 
@@ -138,22 +138,32 @@ def _behaviour(state: TrainState, params_vae, s, rng):
     return sample(params_vae, s, rng, state.low, state.high) if state.config.use_vae else None
 
 
-def _step(state: TrainState, name: str, loss_fn, *args) -> float:
-    """One Adam step of network ``name`` on ``loss_fn(params, *args)``; raises on a non-finite loss or gradient."""
-    loss, grads = autograd.value_and_grad(loss_fn)(state.params[name], *args)
-    if not np.isfinite(loss):
+def _step(state: TrainState, name: str, loss_fn, *args):
+    """One Adam step of network ``name`` on ``loss_fn(params, *args)``; raises on a non-finite loss or gradient.
+
+    Returns the loss: a float, or for a population (``tinyoraac.population``) each agent's, (P,). The gradient
+    is that of their sum, which is each agent's own gradient in its slice (``make_vjp``, then the pull-back of
+    ones: what ``value_and_grad`` does for one agent)."""
+    vjp, loss = autograd.make_vjp(loss_fn)(state.params[name], *args)
+    if not np.all(np.isfinite(loss)):
         raise FloatingPointError(f"the {name} loss is {loss} at step {state.step + 1}")
+    grads = vjp(np.ones_like(loss))
     try:
         state.opts[name].step(state.params[name], grads)   # checks the gradient first
     except FloatingPointError:
         raise FloatingPointError(f"the {name} gradient has NaN or inf values at step {state.step + 1}") from None
-    return float(loss)
+    return float(loss) if np.ndim(loss) == 0 else np.asarray(loss)
 
 
 def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
     """L_actor(θ) = −E_s[D(Z_w(s, π_θ(s); ·))] ≈ −mean over s and k of Z_w(s, π_θ(s); β(u_k)) (eq. 3.2, 4)."""
     a = policy(actor_params, s, b, lam, low, high)      # (B, A)
-    return -mean(critic(critic_params, s, a, tau_k))    # (B, K) -> scalar
+    return -agent_mean(critic(critic_params, s, a, tau_k), 2)    # (B, K) -> scalar
+
+
+def _value(x):
+    """A metric: a float for one agent, a (P,) array for a population."""
+    return float(x) if np.ndim(x) == 0 else np.asarray(x, np.float64)
 
 
 def actor_turn(state: TrainState) -> bool:
@@ -167,11 +177,13 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
     An optional ``g`` (B,) is the discount of each sample's bootstrap (default γ(1 − d)); n-step returns
     (``online.ReplayBuffer``) set it to γ^m (1 − d) and ``r`` to the m rewards' discounted sum.
 
-    Updates ``state`` in place (and returns it) with the metrics of this step.
+    Updates ``state`` in place (and returns it) with the metrics of this step. For a population
+    (``tinyoraac.population``) every array has a first axis P, ``rng`` is a list of P generators and the
+    metrics are (P,) arrays.
     """
     cfg, p = state.config, state.params
     s, a, r, s2, d = batch["s"], batch["a"], batch["r"], batch["s2"], batch["d"]
-    B = s.shape[0]
+    B = s.shape[-2]
     metrics = {}
     if cfg.use_vae:  # 1. the imitation learner
         eps = rng.standard_normal((B, p["vae"]["enc"][-1]["W"].shape[1] // 2)).astype(F32)
@@ -180,11 +192,11 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
         # 2. the critic, with the Bellman target computed here, outside the differentiated loss
         b2 = _behaviour(state, p.get("vae"), s2, rng)
         a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)             # (B, A)
-        tau2 = rng.uniform(size=(B, cfg.n_target_quantiles)).astype(F32)                       # (B, N')
+        tau2 = uniform(rng, (B, cfg.n_target_quantiles))                                       # (B, N')
         z2 = critic(state.targets["critic"], s2, a2, tau2)                                     # (B, N')
         g = batch["g"] if "g" in batch else cfg.gamma * (1.0 - d)   # (B,) bootstrap discount (n-step: γ^m (1 − d))
-        target = (cfg.reward_scale * r)[:, None] + g[:, None] * z2                            # (B, 1) + (B, N')
-        tau = rng.uniform(size=(B, cfg.n_quantiles)).astype(F32)                               # (B, N)
+        target = (cfg.reward_scale * r)[..., None] + g[..., None] * z2                        # (B, 1) + (B, N')
+        tau = uniform(rng, (B, cfg.n_quantiles))                                               # (B, N)
         metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, tau, target, cfg.kappa)
         # 3. the actor, on the distorted quantiles of the updated critic (every actor_every-th update)
         if actor_turn(state):
@@ -193,7 +205,7 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
             metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, tau_k, cfg.lam,
                                           state.low, state.high)
             polyak(state.targets["actor"], p["actor"], cfg.mu)
-        metrics["z_target_mean"] = float(np.mean(target)) / cfg.reward_scale
+        metrics["z_target_mean"] = _value(np.mean(target, axis=(-2, -1))) / cfg.reward_scale
         # 4. soft update of the critic's target network (the actor's is in step 3)
         polyak(state.targets["critic"], p["critic"], cfg.mu)
     state.step += 1

@@ -212,3 +212,11 @@ def as_generator(seed_or_rng) -> np.random.Generator:
     if isinstance(seed_or_rng, np.random.Generator):
         return seed_or_rng
     return np.random.default_rng(seed_or_rng)
+
+
+def uniform(rng, shape) -> np.ndarray:
+    """U(0, 1) draws as float32 of ``shape``. ``rng`` is a generator, or a list of P generators (a population,
+    ``tinyoraac.population``): then (P, *shape), row p drawn from ``rng[p]``, the numbers agent p alone would draw."""
+    if isinstance(rng, (list, tuple)):
+        return np.stack([g.uniform(size=shape).astype(np.float32) for g in rng])
+    return rng.uniform(size=shape).astype(np.float32)

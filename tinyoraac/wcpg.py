@@ -29,7 +29,7 @@ import numpy as np
 from . import oraac
 from .actor import init_actor, policy
 from .distortions import normal_pdf, normal_ppf
-from .nn import F32, Adam, init_mlp, mean, mlp, polyak, tree_copy
+from .nn import F32, Adam, agent_mean, init_mlp, mlp, polyak, tree_copy
 from .oraac import _step  # value_and_grad, NaN checks of loss and gradient, one Adam step
 from .utils import TinyOraacError, as_generator
 from .vae import init_vae, sample, vae_loss
@@ -90,14 +90,14 @@ def bellman_targets(r, d, q2, m2, gamma: float, g=None):
 def critic_loss(params: dict, s, a, y_q, y_m):
     """Mean squared Bellman errors of Q and M (their sum): scalar."""
     q, m = moments(params, s, a)
-    return mean((q - y_q) ** 2) + mean((m - y_m) ** 2)
+    return agent_mean((q - y_q) ** 2, 1) + agent_mean((m - y_m) ** 2, 1)
 
 
 def actor_loss(actor_params, critic_params, s, b, alpha, lam, low, high):
     """−E_s[Gaussian CVaR_α(s, π_θ(s))]."""
     a = policy(actor_params, s, b, lam, low, high)                     # (B, A)
     q, m = moments(critic_params, s, a)
-    return -mean(gaussian_cvar(q, m, alpha))
+    return -agent_mean(gaussian_cvar(q, m, alpha), 1)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -121,11 +121,13 @@ def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None
 
 
 def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tuple[oraac.TrainState, dict]:
-    """One iteration on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised states), in place."""
+    """One iteration on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised states), in place.
+
+    A population (``tinyoraac.population``) works as in ``oraac.update``: a first axis P everywhere."""
     cfg, p = state.config, state.params
     s, a, s2, d = batch["s"], batch["a"], batch["s2"], batch["d"]
     r = F32(cfg.reward_scale) * batch["r"]                             # (B,) scaled reward units
-    B = s.shape[0]
+    B = s.shape[-2]
     metrics = {}
     if cfg.use_vae:  # 1. the imitation learner (O-WCPG)
         eps = rng.standard_normal((B, p["vae"]["enc"][-1]["W"].shape[1] // 2)).astype(F32)
@@ -142,7 +144,7 @@ def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tu
         metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, cfg.alpha, cfg.lam,
                                       state.low, state.high)
         polyak(state.targets["actor"], p["actor"], cfg.mu)
-    metrics["z_target_mean"] = float(np.mean(y_q)) / cfg.reward_scale
+    metrics["z_target_mean"] = oraac._value(np.mean(y_q, axis=-1)) / cfg.reward_scale
     # 4. soft update of the critic's target network (the actor's is in step 3)
     polyak(state.targets["critic"], p["critic"], cfg.mu)
     state.step += 1
