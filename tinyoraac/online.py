@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -209,7 +210,35 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
     ``resume=True`` continues it to exactly the parameters of an uninterrupted run; the environment must have
     ``get_state`` / ``set_state`` (the car has). ``prefix(rng) -> (action (A,), steps)`` draws the exploratory
     prefix of ``warmup_mode="prefix"`` (None: a uniform action in the warm-up range for U{0..prefix_steps} steps).
+    ``tinyoraac.population.train`` runs several seeds of one agent this way with one update for all of them.
     """
+    module = ALGOS[config.algo][0]
+    # np.errstate: autograd's tanh gradient 1/cosh² overflows to 1/inf = 0 for a saturated actor; that is the
+    # correct limit, so the warning is silenced rather than shown to every user.
+    with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c:
+        run = steps(config, make_env, s_mean, s_std, evaluate, progress, desc, checkpoint_dir, checkpoint_every,
+                    resume, prefix, ctrl_c)
+        try:
+            request = next(run)
+            while True:                       # request = (state, batch, rng): one update is due
+                try:
+                    _, metrics = module.update(*request)
+                except FloatingPointError as e:
+                    request = run.throw(e)    # the loop turns it into a DivergenceError naming the checkpoint
+                else:
+                    request = run.send(metrics)
+        except StopIteration as done:
+            return done.value
+
+
+def steps(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
+          desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False,
+          prefix=None, ctrl_c=None):
+    """The loop of ``train`` as a generator that leaves the updates to its caller: whenever an update is due it
+    yields ``(state, batch, rng)`` and takes the update's metrics back (``send``; a ``FloatingPointError``
+    comes back with ``throw``); it returns the history. ``ctrl_c.requested`` (from
+    ``utils.interrupt_between_steps``) stops it between environment steps with a checkpoint."""
+    ctrl_c = ctrl_c or SimpleNamespace(requested=False)
     module = ALGOS[config.algo][0]
     rng = np.random.default_rng(config.seed)
     env = make_env()
@@ -253,10 +282,7 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
         if checkpoint_dir is not None:
             _save(checkpoint_dir, state, rng, env, buf, dict(t=t, obs=obs, held=held, plen=plen, ep_len=ep_len,
                                                              ep_return=ep_return, ep_risky=ep_risky), history)
-    # np.errstate: autograd's tanh gradient 1/cosh² overflows to 1/inf = 0 for a saturated actor; that is the
-    # correct limit, so the warning is silenced rather than shown to every user.
-    with Progress(config.env_steps, desc or config.algo.upper(), enabled=progress) as bar, \
-            np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c:
+    with Progress(config.env_steps, desc or config.algo.upper(), enabled=progress) as bar:
         bar.update(t0)
         for t in range(t0, config.env_steps):
             if t > t0 and checkpoint_every and t % checkpoint_every == 0 or ctrl_c.requested:
@@ -281,8 +307,7 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
                 state.opts["actor"].lr = 0.0 if state.step < config.actor_delay else config.lr_actor
                 for _ in range(config.updates_per_step):
                     try:
-                        _, m = module.update(state, buf.sample(rng, config.batch_size, state.s_mean, state.s_std),
-                                             rng)
+                        m = yield state, buf.sample(rng, config.batch_size, state.s_mean, state.s_std), rng
                     except FloatingPointError as e:
                         where = checkpoint_dir if checkpoint.exists(checkpoint_dir) else "none saved"
                         raise DivergenceError(f"training diverged: {e}. Last good checkpoint: {where}") from None
