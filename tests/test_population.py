@@ -1,0 +1,131 @@
+"""Populations (population.py): P seeds trained as one network stack give each seed's own numbers, bit for bit."""
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from tinyoraac import car, checkpoint, nn, online, oraac, population
+from tinyoraac.envs import car as car_env
+from tinyoraac.utils import TinyOraacError, TrainingInterrupted
+
+SEEDS = (3, 4)
+
+
+def _configs(algo, **kw):
+    """Short car runs with the recipe: 300 environment steps of updates (600), the actor released at 200."""
+    cfg = car.CarConfig(env_steps=1300, warmup=1000, online={"actor_delay": 200, "log_every": 50, **kw})
+    return [cfg.run_config(algo, s) for s in SEEDS]
+
+
+def _train(cfg, **kw):
+    return online.train(cfg, car_env.make, car.S_MEAN, car.S_STD, progress=False, prefix=car.drive_to_random_speed,
+                        **kw)
+
+
+def _train_population(cfgs, **kw):
+    return population.train(cfgs, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+                            prefix=car.drive_to_random_speed, **kw)
+
+
+def _assert_same_run(alone, together, what):
+    tree_a, tree_b = checkpoint.agent_tree(alone["state"]), checkpoint.agent_tree(together["state"])
+    leaves_a, leaves_b = nn.tree_leaves(tree_a), nn.tree_leaves(tree_b)
+    assert [p for p, _ in leaves_a] == [p for p, _ in leaves_b]
+    for (path, x), (_, y) in zip(leaves_a, leaves_b):       # parameters, targets, Adam moments and step counts
+        np.testing.assert_array_equal(x, y, err_msg=f"{what}: {path}")
+    assert together["log"] == alone["log"], what             # the losses each agent logged
+    assert together["episodes"] == alone["episodes"], what
+    assert together["state"].step == alone["state"].step
+
+
+@pytest.mark.parametrize("algo", ["raac", "d4pg", "wcpg"])
+def test_each_seed_of_a_population_ends_with_exactly_its_own_run(algo):
+    cfgs = _configs(algo)
+    together = _train_population(cfgs)
+    for cfg, h in zip(cfgs, together):
+        _assert_same_run(_train(cfg), h, f"{algo} seed {cfg.seed}")
+    assert together[0]["state"].step == 600
+    a, b = (nn.tree_leaves(h["state"].params["actor"])[-1][1] for h in together)
+    assert not np.array_equal(a, b)                          # the seeds did learn different actors
+
+
+def test_linear_of_a_stack_is_each_layers_linear_forward_and_backward():
+    import autograd
+    rng = np.random.default_rng(0)
+    layers = [nn.init_linear(rng, 5, 3) for _ in range(3)]
+    stacked = nn.tree_map(lambda *x: np.stack(x), *layers)                      # W (3, 5, 3), b (3, 3)
+    x = rng.standard_normal((3, 4, 6, 5)).astype(np.float32)                    # (P, B, N, n_in)
+    w = rng.standard_normal((3, 4, 6, 3)).astype(np.float32)                    # weights of a scalar loss
+    for activate in (False, True):
+        out = nn.linear(stacked, x, activate)
+        g_layer, g_x = autograd.grad(lambda L, x: (nn.linear(L, x, activate) * w).sum(), argnum=(0, 1))(stacked, x)
+        for p in range(3):
+            np.testing.assert_array_equal(out[p], nn.linear(layers[p], x[p], activate))
+            gl, gx = autograd.grad(lambda L, x: (nn.linear(L, x, activate) * w[p]).sum(),
+                                   argnum=(0, 1))(layers[p], x[p])
+            np.testing.assert_array_equal(g_layer["W"][p], gl["W"])
+            np.testing.assert_array_equal(g_layer["b"][p], gl["b"])
+            np.testing.assert_array_equal(g_x[p], gx)
+
+
+def _states(cfgs):
+    rng = [np.random.default_rng(c.seed) for c in cfgs]
+    low, high = np.array([-1.0], np.float32), np.array([1.0], np.float32)
+    return [oraac.init(c.agent_config(), 2, 1, low, high, g) for c, g in zip(cfgs, rng)]
+
+
+def test_agents_of_a_population_are_views_of_its_slices():
+    states = _states(_configs("raac"))
+    pop = population.stack(states)
+    assert pop.params["critic"]["psi_s"]["W"].shape == (2, 2, 64)
+    states[1].params["critic"]["psi_s"]["W"][0, 0] = 42.0                     # an agent's array is its slice
+    assert pop.params["critic"]["psi_s"]["W"][1, 0, 0] == 42.0
+    assert np.shares_memory(states[0].opts["critic"].m["f"][0]["W"], pop.opts["critic"].m["f"][0]["W"])
+    states[0].opts["actor"].lr = 0.0                                           # the schedule is the population's
+    assert pop.opts["actor"].lr == 0.0
+    with pytest.raises(TinyOraacError, match="population.update"):
+        states[0].opts["critic"].step(states[0].params["critic"], states[0].params["critic"])
+
+
+def test_populations_refuse_agents_that_differ_in_more_than_the_seed():
+    a, b = _configs("raac")
+    with pytest.raises(TinyOraacError, match="lr_critic"):
+        population.stack(_states([a, online.OnlineConfig(**{**b.__dict__, "lr_critic": 3e-3})]))
+    with pytest.raises(TinyOraacError, match="env_steps"):
+        _train_population([a, online.OnlineConfig(**{**b.__dict__, "env_steps": 1400})])
+    with pytest.raises(TinyOraacError, match="VAE"):
+        population.stack([oraac.init(oraac.Config(seed=s), 3, 1, -1.0, 1.0, s) for s in (0, 1)])
+
+
+def test_ctrl_c_stops_all_runs_at_one_step_and_they_resume_exactly(tmp_path, monkeypatch):
+    cfgs = _configs("raac")
+    full = _train_population(cfgs)
+    dirs = [tmp_path / f"seed{c.seed}" for c in cfgs]
+    real_save, saves = online._save, []
+
+    def save_then_ctrl_c(*args):
+        real_save(*args)
+        saves.append(1)
+        if len(saves) == 3:                   # Ctrl-C in the middle of the second round of checkpoints
+            os.kill(os.getpid(), signal.SIGINT)
+    monkeypatch.setattr(online, "_save", save_then_ctrl_c)
+    with pytest.raises(TrainingInterrupted, match="interrupted at step"):
+        _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=500)
+    monkeypatch.setattr(online, "_save", real_save)
+    steps = [checkpoint.load_raw(d)[1]["step"] for d in dirs]
+    assert steps[0] == steps[1] and 0 < steps[0] < 600                        # both saved at the same update
+    resumed = _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=500, resume=True)
+    for c, a, b in zip(cfgs, full, resumed):
+        _assert_same_run(a, b, f"seed {c.seed}")
+
+
+def test_car_jobs_split_the_seeds_into_populations():
+    cfg = car.CarConfig(seeds=(0, 1, 2, 3, 4), algos=("raac", "wcpg"), population=2)
+    assert car.jobs_of(cfg) == [("raac", (0, 1)), ("raac", (2, 3)), ("raac", (4,)),
+                                ("wcpg", (0, 1)), ("wcpg", (2, 3)), ("wcpg", (4,))]
+    assert car.jobs_of(car.CarConfig()) == [(a, (0, 1, 2)) for a in ("raac", "d4pg", "wcpg")]
+    with pytest.raises(TinyOraacError, match="population"):
+        car.CarConfig(population=-1).check()
+    with pytest.raises(TinyOraacError, match="each seed once"):
+        car.CarConfig(seeds=(1, 1)).check()

@@ -1,0 +1,162 @@
+"""Populations: P agents of one kind trained as one network stack, each still its own run, bit for bit.
+
+At the car's sizes (B = 64, critic embeddings 64, actor 64-64) an update is mostly autograd's bookkeeping:
+about 50 traced operations whose cost hardly depends on the size of their arrays. A *population* stacks the
+parameters of P agents on a new first axis (W (P, n_in, n_out), b (P, n_out)) and runs one update for all of
+them: the same traced operations on P-times larger arrays (``benchmarks/bench_car.py`` prints the ratio).
+
+Nothing else is shared. Every agent keeps its own random generator, environment, replay buffer, checkpoints and
+history (the loop of ``online.train``, run in lockstep by ``online.train_population``), and agent p's batch and
+random draws are the ones it would use alone. Every stacked operation computes each agent's slice on that
+agent's numbers only (matmuls per agent, elementwise ops, losses as one mean per agent whose sum's gradient
+is each agent's own gradient in its slice; Adam and Polyak averaging are elementwise). So agent p of a
+population ends with **the same parameters, bit for bit,** as when trained alone (``tests/test_population.py``).
+
+How the agents stay usable: ``stack`` builds the population's ``TrainState`` and then points every agent's
+parameters, targets and Adam moments at *views* of its slice of the stacked arrays, so ``act``, evaluation and
+checkpoints of an agent work as before while the population trains. Supported: the agents of ``oraac`` and
+``wcpg`` without a VAE (RAAC, D4PG, WCPG: the off-policy car), with configs equal up to the seed.
+"""
+from __future__ import annotations
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+
+from . import online
+from .nn import Adam, tree_leaves, tree_map
+from .utils import TinyOraacError, TrainingInterrupted, interrupt_between_steps
+
+
+class AgentAdam:
+    """Agent p's view of a population's Adam: its moments are views of slice p, its step count and learning
+    rate are the population's. ``state`` / ``load_state`` work as ``nn.Adam``'s (checkpoints); ``step`` is the
+    population's job."""
+
+    def __init__(self, pop: Adam, p: int):
+        self.pop, self.p = pop, p
+        self.m, self.v = (tree_map(lambda x: x[p], tree) for tree in (pop.m, pop.v))   # views
+
+    lr = property(lambda self: self.pop.lr, lambda self, value: setattr(self.pop, "lr", value))
+    t = property(lambda self: self.pop.t, lambda self, value: setattr(self.pop, "t", value))
+
+    def state(self) -> dict:
+        return {"m": self.m, "v": self.v, "t": np.array(self.t)}
+
+    def load_state(self, state: dict) -> None:
+        for mine, saved in ((self.m, state["m"]), (self.v, state["v"])):
+            for (_, x), (_, y) in zip(tree_leaves(mine), tree_leaves(saved)):
+                x[...] = y
+        self.t = int(state["t"])
+
+    def step(self, params, grads):
+        raise TinyOraacError("this agent is trained by its population: call population.update, not its Adam")
+
+
+def _settings(state) -> dict:
+    """An agent's config without its seed: what the agents of one population must share."""
+    return {k: v for k, v in state.config.to_dict().items() if k != "seed"}
+
+
+def stack(states: list):
+    """The population TrainState of ``states`` (P agents, P ≥ 1); afterwards each agent's arrays are views of
+    its slice. Raises :class:`TinyOraacError` unless the agents differ at most in their seed and numbers."""
+    if not states:
+        raise TinyOraacError("a population needs at least one agent")
+    first = states[0]
+    if first.config.use_vae:
+        raise TinyOraacError("populations train agents without a VAE (RAAC, D4PG, WCPG); train O-RAAC alone")
+    for st in states[1:]:
+        if type(st.config) is not type(first.config) or _settings(st) != _settings(first):
+            diff = sorted(k for k in _settings(first) if _settings(st).get(k) != _settings(first)[k])
+            raise TinyOraacError(f"the agents of a population may differ only in their seed; these differ: {diff}")
+        if st.step != first.step or any(st.opts[k].t != first.opts[k].t for k in first.opts):
+            raise TinyOraacError("the agents of a population must be at the same update step")
+        for k in ("low", "high", "s_mean", "s_std"):
+            if not np.array_equal(getattr(st, k), getattr(first, k)):
+                raise TinyOraacError(f"the agents of a population need the same {k}")
+    pop = dataclasses.replace(
+        first, params=tree_map(lambda *x: np.stack(x), *[st.params for st in states]),       # (P, ...) leaves
+        targets=tree_map(lambda *x: np.stack(x), *[st.targets for st in states]), opts={}, extras={})
+    for k, opt in first.opts.items():
+        pop.opts[k] = Adam(pop.params[k], 1.0, opt.b1, opt.b2, opt.eps)
+        pop.opts[k].lr, pop.opts[k].t = opt.lr, opt.t      # lr may be 0 (a frozen actor)
+        for name in ("m", "v"):
+            for (_, x), *agents in zip(tree_leaves(getattr(pop.opts[k], name)),
+                                       *[tree_leaves(getattr(st.opts[k], name)) for st in states]):
+                x[...] = np.stack([y for _, y in agents])
+    for p, st in enumerate(states):   # from now on each agent's arrays are views of its slice
+        st.params = tree_map(lambda x: x[p], pop.params)
+        st.targets = tree_map(lambda x: x[p], pop.targets)
+        st.opts = {k: AgentAdam(pop.opts[k], p) for k in pop.opts}
+    return pop
+
+
+def update(module, pop, states: list, batches: list[dict], rngs: list) -> list[dict]:
+    """One ``module.update`` for all agents: agent p's batch ``batches[p]`` and generator ``rngs[p]``; returns
+    each agent's metrics (floats), and sets each agent's step to the population's."""
+    if any(st.step != pop.step for st in states):
+        raise TinyOraacError("an agent of the population was updated on its own; they must move together")
+    batch = {k: np.stack([b[k] for b in batches]) for k in batches[0]}                 # (P, B, ...) each
+    _, metrics = module.update(pop, batch, list(rngs))
+    for st in states:
+        st.step = pop.step
+    return [{k: float(v[p]) for k, v in metrics.items()} for p in range(len(states))]
+
+
+def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
+          descs: list | None = None, checkpoint_dirs: list | None = None, checkpoint_every: int = 0,
+          resume: bool = False, prefix=None) -> list[dict]:
+    """``online.train`` for each of ``configs`` (one agent on several seeds), in lockstep with one update for all;
+    returns their histories, each exactly the one ``online.train(configs[p], ...)`` returns alone.
+
+    Per-run arguments are lists (``descs``, ``checkpoint_dirs``: one per config); the others are shared. Only the
+    first run shows progress. Ctrl-C stops every run at the same step with a checkpoint, so ``resume=True``
+    continues them together."""
+    P = len(configs)
+    if P == 0:
+        raise TinyOraacError("give at least one config")
+    plain = [{k: v for k, v in c.to_dict().items() if k != "seed"} for c in configs]
+    if any(x != plain[0] for x in plain[1:]):
+        diff = sorted(k for x in plain[1:] for k in x if x[k] != plain[0][k])
+        raise TinyOraacError(f"the runs of a population may differ only in their seed; these differ: {diff}")
+    module = online.ALGOS[configs[0].algo][0]
+    descs, dirs = descs or [None] * P, checkpoint_dirs or [None] * P
+    seen = SimpleNamespace(requested=False)   # Ctrl-C as the runs see it: set between rounds, so all stop together
+    with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c:
+        runs = [online.steps(c, make_env, s_mean, s_std, evaluate, progress and p == 0, descs[p], dirs[p],
+                             checkpoint_every, resume, prefix, seen) for p, c in enumerate(configs)]
+        requests, histories = _advance(runs, [None] * P)
+        pop = None
+        while requests:                        # requests[p] = (state, batch, rng) of run p
+            states, batches, rngs = zip(*requests)
+            if pop is None:
+                pop = stack(list(states))
+            try:
+                metrics = update(module, pop, states, batches, rngs)
+            except FloatingPointError as e:
+                for run in runs[1:]:
+                    run.close()
+                runs[0].throw(FloatingPointError(f"{e} (in a population of {P} runs)"))  # a DivergenceError
+            seen.requested = ctrl_c.requested
+            requests, histories = _advance(runs, metrics)
+    return histories
+
+
+def _advance(runs, sent):
+    """Send each run its value (metrics, or None to start it); returns ([requests], None), or (None, [histories])
+    when all have ended."""
+    requests, histories, stop = [], [], None
+    for run, value in zip(runs, sent):
+        try:
+            requests.append(run.send(value))
+        except StopIteration as done:
+            histories.append(done.value)
+        except TrainingInterrupted as e:       # the others stop at the same step: let them save too
+            stop = stop or e
+    if stop is not None:
+        raise stop
+    if requests and histories:
+        raise TinyOraacError("the runs of a population fell out of step (their update schedules differ)")
+    return (requests, None) if requests else (None, histories)
