@@ -2,12 +2,15 @@
 
     python benchmarks/bench_car.py            # 5 blocks of 400 updates per agent
     python benchmarks/bench_car.py --quick    # 5 blocks of 40
+    python benchmarks/bench_car.py --population 5   # the population column for 5 seeds (default 3)
 
 ``python -m tinyoraac.car`` spends almost all of its time in ``module.update`` (two per environment step, 30,000
 per run) and the n-step ``ReplayBuffer.sample`` before each. This prints the median time of each over repeated
 blocks on one BLAS thread, the projected seconds of one run's updates, and the machine's load average (another
 job on these shared 2-core machines slows every figure: compare figures from one run, and runs of this script
-on two versions of the code back to back).
+on two versions of the code back to back). The last two columns are for a ``population`` of P seeds trained as
+one (``car.CarConfig.population``): milliseconds per update *per agent*, and the speed-up over P separate
+updates measured in the same run.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ one_blas_thread()
 
 import numpy as np  # noqa: E402
 
-from tinyoraac import car, online  # noqa: E402
+from tinyoraac import car, online, population  # noqa: E402
 from tinyoraac.envs import car as car_env  # noqa: E402
 
 
@@ -56,14 +59,16 @@ def median_ms(fn, iters: int, blocks: int = 5) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer updates per block")
+    ap.add_argument("--population", type=int, default=3, metavar="P", help="seeds of the population columns")
     args = ap.parse_args()
+    P = args.population
     iters = 40 if args.quick else 400
     cfg = car.CarConfig()
     print(f"car agents at car.RECIPE (B={car.RECIPE['batch_size']}, n-step {car.RECIPE['n_step']}); median of 5 blocks "
           f"of {iters}; BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS')}; load average before: "
           f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    print(f"{'agent':<6} {'update ms':>9} {'sample ms':>9} {'run s':>7}   (run: {cfg.env_steps - cfg.warmup} steps × "
-          f"{car.RECIPE['updates_per_step']} × (update + sample))")
+    print(f"{'agent':<6} {'update ms':>9} {'sample ms':>9} {'run s':>7} {f'pop{P} ms/agent':>15} {'speed-up':>8}   "
+          f"(run: {cfg.env_steps - cfg.warmup} steps × {car.RECIPE['updates_per_step']} × (update + sample))")
     for algo in cfg.algos:
         rc = cfg.run_config(algo, 0)
         rng = np.random.default_rng(0)
@@ -74,8 +79,14 @@ def main() -> None:
         i = iter(range(10 ** 9))
         up = median_ms(lambda: module.update(state, batches[next(i) % 16], rng), iters)
         sa = median_ms(lambda: buf.sample(rng, rc.batch_size, state.s_mean, state.s_std), iters)
+        states = [module.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), np.random.default_rng(s),
+                              car.S_MEAN, car.S_STD) for s in range(P)]
+        pop, rngs = population.stack(states), [np.random.default_rng(s) for s in range(P)]
+        j = iter(range(10 ** 9))
+        up_pop = median_ms(lambda: population.update(module, pop, states, [batches[(next(j) + s) % 16]
+                                                                           for s in range(P)], rngs), iters) / P
         n = (cfg.env_steps - cfg.warmup) * rc.updates_per_step
-        print(f"{algo:<6} {up:>9.2f} {sa:>9.3f} {n * (up + sa) / 1000:>7.0f}")
+        print(f"{algo:<6} {up:>9.2f} {sa:>9.3f} {n * (up + sa) / 1000:>7.0f} {up_pop:>15.2f} {up / up_pop:>8.2f}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

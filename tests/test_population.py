@@ -129,3 +129,18 @@ def test_car_jobs_split_the_seeds_into_populations():
         car.CarConfig(population=-1).check()
     with pytest.raises(TinyOraacError, match="each seed once"):
         car.CarConfig(seeds=(1, 1)).check()
+
+
+def test_the_car_experiment_gives_the_same_table_with_and_without_populations(tmp_path):
+    kw = dict(algos=("raac", "wcpg"), seeds=(0, 1), env_steps=400, warmup=200, eval_episodes=20, workers=1,
+              checkpoint_every=0, online={"actor_delay": 50})          # the actors move after 50 updates
+    together = car.run(car.CarConfig(out=str(tmp_path / "a"), **kw), progress=False)
+    alone = car.run(car.CarConfig(out=str(tmp_path / "b"), population=1, **kw), progress=False)
+    strip = lambda res: {a: [{k: v for k, v in row.items() if k != "train_seconds"} for row in e["per_seed"]]
+                         for a, e in res["algorithms"].items()}
+    assert strip(together) == strip(alone)
+    for r, q in zip(together["runs"], alone["runs"]):
+        np.testing.assert_array_equal(r["returns"], q["returns"])
+        np.testing.assert_array_equal(r["quantiles"], q["quantiles"])
+        np.testing.assert_array_equal(r["actions"], q["actions"])
+    assert not np.array_equal(together["runs"][0]["actions"][:5], together["runs"][1]["actions"][:5])

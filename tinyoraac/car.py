@@ -1,8 +1,10 @@
 """``python -m tinyoraac.car``: the paper's Table 2 (Section 5.1, off-policy car), RAAC vs D4PG vs WCPG.
 
-Trains each algorithm on several seeds with ``tinyoraac.online.train``, evaluates every final (deterministic)
-policy on ``eval_episodes`` episodes with ``tinyoraac.evaluate``, and prints CVaR_0.1, Mean, Risky Steps and
-Total Steps as mean (std) over seeds beside the paper's. Writes ``OUT/results.json`` and three figures;
+Trains each algorithm on several seeds with ``tinyoraac.online.train`` (all seeds of an algorithm as one
+``tinyoraac.population``, in a worker process of its own: one update for all seeds, each seed's numbers bit for
+bit those of a run alone), evaluates every final (deterministic) policy on ``eval_episodes`` episodes with
+``tinyoraac.evaluate``, and prints CVaR_0.1, Mean, Risky Steps and Total Steps as mean (std) over seeds beside
+the paper's. Writes ``OUT/results.json`` and three figures;
 ``--trace-every N`` also records, every N environment steps, each run's policy a(x = 1, v) and its greedy
 episode (``trace``), and plots them against training time (``policy_trace.png``).
 
@@ -10,8 +12,8 @@ Columns, as in the paper (see ``envs/car.py`` for the conventions that reproduce
 undiscounted episode return; Risky Steps = time points of the trajectory s_0..s_T with v > 1; Total Steps =
 time points s_0..s_T, i.e. T + 1 for an episode of T steps (full throttle: 13 and 24).
 
-    python -m tinyoraac.car                        # 3 algorithms × 3 seeds, about 7 minutes on 2 cores
-    python -m tinyoraac.car --seeds 0 1 2 3 4      # the paper's 5 seeds, about 12 minutes
+    python -m tinyoraac.car                        # 3 algorithms × 3 seeds, about 5½ minutes on 2 cores
+    python -m tinyoraac.car --seeds 0 1 2 3 4      # the paper's 5 seeds, about 8 minutes
     python -m tinyoraac.car --quick                # a smoke test in seconds (numbers meaningless)
     python -m tinyoraac.car --algos raac --distortion wang:-0.75 --seeds 0 1
     python -m tinyoraac.car --distortion my_risk.py:my_beta      # your distortion, for RAAC
@@ -35,7 +37,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from . import distortions, evaluate, online  # noqa: E402
+from . import distortions, evaluate, online, population  # noqa: E402
 from .envs import car as car_env  # noqa: E402
 from .metrics import mean_std  # noqa: E402
 from .utils import Progress, TinyOraacError, parse_settings, write_json  # noqa: E402
@@ -80,7 +82,8 @@ class CarConfig:
     env_steps: int = 16000                      # environment interactions per run, warm-up included
     warmup: int = 1000                          # warm-up steps: no updates yet (prefix, then the initial actor)
     eval_episodes: int = 200                    # evaluation episodes per final policy (paper: 1000 steps)
-    workers: int = 2                            # parallel worker processes (one BLAS thread each)
+    workers: int = 3                            # parallel worker processes (one BLAS thread each), one per job
+    population: int = 0                         # seeds trained together as one population (0: all of an algorithm)
     out: str = "runs/car"                       # output folder for results.json and the figures
     online: dict = field(default_factory=dict)  # overrides of online.OnlineConfig fields (e.g. {"noise": 0.3})
     checkpoint_every: int = 1000                # save each run every this many steps in OUT/checkpoints (0: never)
@@ -101,6 +104,11 @@ class CarConfig:
             raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(online.ALGOS)}")
         if not self.seeds:
             raise TinyOraacError("give at least one seed")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise TinyOraacError(f"each seed once, please: got {list(self.seeds)}")
+        if self.population < 0:
+            raise TinyOraacError(f"population must be ≥ 0 (0: all seeds of an algorithm together), "
+                                 f"got {self.population}")
         distortions.get(self.distortion)  # fail early, with the distortion's own message
         self.run_config(self.algos[0], self.seeds[0])  # validates the online fields
 
@@ -117,13 +125,29 @@ def trace(act) -> dict:
 
 def run_one(cfg: CarConfig, algo: str, seed: int, progress: bool = False) -> dict:
     """Train one agent, evaluate its final policy; plain data only (it crosses process boundaries)."""
-    rc = cfg.run_config(algo, seed)
+    return run_group(cfg, algo, (seed,), progress)[0]
+
+
+def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[dict]:
+    """Train one algorithm on ``seeds`` (several: as one ``population``, the same numbers as one by one, faster),
+    evaluate each final policy; a list of ``run_one``'s results."""
+    rcs = [cfg.run_config(algo, s) for s in seeds]
     t0 = time.time()
-    folder = Path(cfg.out) / "checkpoints" / f"{algo}-seed{seed}" if cfg.checkpoint_every else None
-    hist = online.train(rc, car_env.make, S_MEAN, S_STD, progress=progress, desc=f"{NAMES[algo]} seed {seed}",
-                        checkpoint_dir=folder, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume,
-                        evaluate=trace if cfg.trace_every else None, prefix=drive_to_random_speed)
+    dirs = [Path(cfg.out) / "checkpoints" / f"{algo}-seed{s}" if cfg.checkpoint_every else None for s in seeds]
+    kw = dict(checkpoint_every=cfg.checkpoint_every, resume=cfg.resume, prefix=drive_to_random_speed,
+              evaluate=trace if cfg.trace_every else None)
+    if len(seeds) == 1:
+        hists = [online.train(rcs[0], car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dir=dirs[0],
+                              desc=f"{NAMES[algo]} seed {seeds[0]}", **kw)]
+    else:
+        hists = population.train(rcs, car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dirs=dirs,
+                                 descs=[f"{NAMES[algo]} seeds {', '.join(map(str, seeds))}"] * len(seeds), **kw)
     train_s = time.time() - t0
+    return [_evaluate_run(cfg, algo, seed, rc, hist, train_s) for seed, rc, hist in zip(seeds, rcs, hists)]
+
+
+def _evaluate_run(cfg: CarConfig, algo: str, seed: int, rc, hist: dict, train_s: float) -> dict:
+    """The evaluation of one trained run: Table 2's columns, returns, quantiles, trajectory and trace."""
     pi = online.act_fn(hist)
     res = evaluate.evaluate(car_env.make, pi, cfg.eval_episodes, seed=1_000_000 + 10_000 * int(seed),
                             record=True, gamma=rc.gamma)
@@ -144,22 +168,31 @@ def _metrics(res: dict) -> dict:
             "total_steps": s["duration"] + 1.0}
 
 
+def jobs_of(cfg: CarConfig) -> list[tuple[str, tuple]]:
+    """The worker jobs: (algorithm, seeds), each a population of up to ``cfg.population`` seeds (0: all)."""
+    k = cfg.population or len(cfg.seeds)
+    return [(a, tuple(cfg.seeds[i:i + k])) for a in cfg.algos for i in range(0, len(cfg.seeds), k)]
+
+
 def run(cfg: CarConfig, progress: bool = True) -> dict:
     """All runs of ``cfg`` (in ``cfg.workers`` processes); returns {"config", "algorithms", "runs"}."""
     cfg.check()
-    jobs = [(a, s) for a in cfg.algos for s in cfg.seeds]
+    jobs = jobs_of(cfg)
     t0, done = time.time(), []
     if cfg.workers <= 1 or len(jobs) == 1:
-        for a, s in jobs:
-            done.append(run_one(cfg, a, s, progress=progress))
+        for a, seeds in jobs:
+            done.extend(run_group(cfg, a, seeds, progress=progress))
     else:
-        with Progress(len(jobs), f"car: {len(jobs)} runs on {cfg.workers} workers", enabled=progress) as bar, \
+        n_runs = len(cfg.algos) * len(cfg.seeds)
+        with Progress(n_runs, f"car: {n_runs} runs in {len(jobs)} jobs on {cfg.workers} workers",
+                      enabled=progress) as bar, \
                 cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(run_one, cfg, a, s) for a, s in jobs]
+            futures = [pool.submit(run_group, cfg, a, seeds) for a, seeds in jobs]
             for f in cf.as_completed(futures):
-                r = f.result()
-                done.append(r)
-                bar.update(1, last=f"{NAMES[r['algo']]}/{r['seed']}", cvar=r["per_seed"]["cvar_0.1"])
+                rs = f.result()
+                done.extend(rs)
+                bar.update(len(rs), last=f"{NAMES[rs[0]['algo']]}/{','.join(str(r['seed']) for r in rs)}",
+                           cvar=float(np.mean([r["per_seed"]["cvar_0.1"] for r in rs])))
     done.sort(key=lambda r: (cfg.algos.index(r["algo"]), cfg.seeds.index(r["seed"])))
     algorithms = {}
     for a in cfg.algos:
@@ -230,6 +263,9 @@ def main(argv=None) -> int:
     p.add_argument("--warmup", type=int, default=d.warmup, help="warm-up steps per run")
     p.add_argument("--episodes", type=int, default=d.eval_episodes, help="evaluation episodes per policy")
     p.add_argument("--workers", type=int, default=d.workers, help="parallel processes (1: in this process)")
+    p.add_argument("--population", type=int, default=d.population, metavar="N",
+                   help="train up to N seeds of an algorithm as one population, one update for all (same numbers, "
+                        "faster; 0: all seeds, 1: one run at a time)")
     p.add_argument("--out", default=d.out, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue the runs saved in OUT/checkpoints")
     p.add_argument("--quick", action="store_true",
@@ -257,6 +293,7 @@ def main(argv=None) -> int:
             p.error(f"--set {key}={value!r}: {key} takes a {kinds[-1].__name__}, like its default {default!r}")
     kw = dict(algos=tuple(a.lower() for a in args.algos), seeds=tuple(args.seeds), distortion=args.distortion,
               env_steps=args.steps, warmup=args.warmup, eval_episodes=args.episodes, workers=args.workers,
+              population=args.population,
               out=args.out, resume=args.resume, online=overrides, trace_every=args.trace_every)
     if args.quick:
         kw.update({k: v for k, v in CarConfig.QUICK.items() if k != "seeds" or args.seeds == list(d.seeds)})
