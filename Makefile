@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-car: $(STAMP)            ## the main job: Table 2 on the car (about 7 minutes)
+car: $(STAMP)            ## the main job: Table 2 on the car (about 5½ minutes)
 	$(ONE_THREAD) $(PY) -m tinyoraac.car $(ARGS)
 
 test: $(STAMP)           ## the test suite, as CI runs it
