@@ -41,14 +41,7 @@ class AgentAdam:
     lr = property(lambda self: self.pop.lr, lambda self, value: setattr(self.pop, "lr", value))
     t = property(lambda self: self.pop.t, lambda self, value: setattr(self.pop, "t", value))
 
-    def state(self) -> dict:
-        return {"m": self.m, "v": self.v, "t": np.array(self.t)}
-
-    def load_state(self, state: dict) -> None:
-        for mine, saved in ((self.m, state["m"]), (self.v, state["v"])):
-            for (_, x), (_, y) in zip(tree_leaves(mine), tree_leaves(saved)):
-                x[...] = y
-        self.t = int(state["t"])
+    state, load_state = Adam.state, Adam.load_state     # the checkpoint format of nn.Adam, on these views
 
     def step(self, params, grads):
         raise TinyOraacError("this agent is trained by its population: call population.update, not its Adam")
