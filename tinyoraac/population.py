@@ -6,10 +6,10 @@ parameters of P agents on a new first axis (W (P, n_in, n_out), b (P, n_out)) an
 them: the same traced operations on P-times larger arrays (``benchmarks/bench_car.py`` prints the ratio).
 
 Nothing else is shared. Every agent keeps its own random generator, environment, replay buffer, checkpoints and
-history (the loop of ``online.train``, run in lockstep by ``online.train_population``), and agent p's batch and
-random draws are the ones it would use alone. Every stacked operation computes each agent's slice on that
-agent's numbers only (matmuls per agent, elementwise ops, losses as one mean per agent whose sum's gradient
-is each agent's own gradient in its slice; Adam and Polyak averaging are elementwise). So agent p of a
+history (``online.steps``, the loop of ``online.train``; ``train`` below runs one per agent in lockstep), and
+agent p's batch and random draws are the ones it would use alone. Every stacked operation computes each agent's
+slice on that agent's numbers only (matmuls per agent, elementwise ops, losses as one mean per agent whose sum's
+gradient is each agent's own gradient in its slice; Adam and Polyak averaging are elementwise). So agent p of a
 population ends with **the same parameters, bit for bit,** as when trained alone (``tests/test_population.py``).
 
 How the agents stay usable: ``stack`` builds the population's ``TrainState`` and then points every agent's
