@@ -123,14 +123,9 @@ def trace(act) -> dict:
             "return": float(res["returns"][0]), "reached": bool(res["terminated"][0])}
 
 
-def run_one(cfg: CarConfig, algo: str, seed: int, progress: bool = False) -> dict:
-    """Train one agent, evaluate its final policy; plain data only (it crosses process boundaries)."""
-    return run_group(cfg, algo, (seed,), progress)[0]
-
-
 def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[dict]:
     """Train one algorithm on ``seeds`` (several: as one ``population``, the same numbers as one by one, faster),
-    evaluate each final policy; a list of ``run_one``'s results."""
+    evaluate each final policy; one ``_evaluate_run`` result per seed, plain data (it crosses process boundaries)."""
     rcs = [cfg.run_config(algo, s) for s in seeds]
     t0 = time.time()
     dirs = [Path(cfg.out) / "checkpoints" / f"{algo}-seed{s}" if cfg.checkpoint_every else None for s in seeds]

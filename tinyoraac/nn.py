@@ -104,12 +104,16 @@ def linear(layer: dict, x, activate: bool = False):
     axis, W (P, n_in, n_out) and b (P, n_out), and x is (P, ..., n_in): agent p's inputs meet agent p's weights.
     """
     W = layer["W"]
-    rows = x.reshape(W.shape[:-2] + (-1, x.shape[-1]))              # (M, n_in), or (P, M, n_in)
-    out = np.matmul(rows, W)                                        # (M, n_out), or (P, M, n_out)
+    out = np.matmul(_rows(x, W), W)                                 # (M, n_out), or (P, M, n_out)
     out += layer["b"][..., None, :]                                 # + (1, n_out), or + (P, 1, n_out)
     if activate:
         np.maximum(out, 0, out=out)
     return out.reshape(x.shape[:-1] + W.shape[-1:])                 # (..., n_out)
+
+
+def _rows(x, W):
+    """x (..., n) as the rows of one matrix (M, n), or of one per agent (P, M, n) when W is stacked (P, n, ·)."""
+    return x.reshape(W.shape[:-2] + (-1, x.shape[-1]))
 
 
 def _linear_vjp(argnums, ans, args, kwargs):
@@ -120,9 +124,8 @@ def _linear_vjp(argnums, ans, args, kwargs):
     def vjp(g):
         if activate:
             g = g * (ans > 0)                                       # back through the ReLU
-        g2 = g.reshape(W.shape[:-2] + (-1, g.shape[-1]))            # (M, n_out) [or (P, M, n_out)], M rows
-        grads = {0: lambda: {"W": np.matmul(np.swapaxes(x.reshape(W.shape[:-2] + (-1, x.shape[-1])), -1, -2),
-                                            g2),                    # dL/dW  (n_in, n_out)
+        g2 = _rows(g, W)                                            # (M, n_out) [or (P, M, n_out)]
+        grads = {0: lambda: {"W": np.matmul(np.swapaxes(_rows(x, W), -1, -2), g2),   # dL/dW  (n_in, n_out)
                              "b": g2.sum(axis=-2)},                 # dL/db  (n_out,)
                  1: lambda: _times_transpose(g2, W).reshape(x.shape)}  # dL/dx  (..., n_in)
         return [grads[i]() for i in argnums]                        # only what autograd asks for
@@ -177,14 +180,14 @@ class Adam:
         self.lr, self.b1, self.b2, self.eps, self.t = lr, b1, b2, eps, 0
         leaves = [x for _, x in tree_leaves(params)]
         dtype = np.result_type(*leaves) if leaves else F32
-        self._m, self._v = (np.zeros(sum(np.size(x) for x in leaves), dtype) for _ in range(2))   # (P,) each
+        self._m, self._v = (np.zeros(sum(np.size(x) for x in leaves), dtype) for _ in range(2))   # (n,) each
         self.m, self.v = _views(params, self._m), _views(params, self._v)
 
     def step(self, params, grads):
         """One update θ ← θ − lr·m̂/(√v̂ + ε), in place on every leaf; returns ``params``.
 
         Raises :class:`FloatingPointError`, before changing anything, if a gradient has NaN or inf values."""
-        g = np.concatenate([np.ravel(x) for _, x in tree_leaves(grads)]).astype(self._m.dtype, copy=False)  # (P,)
+        g = np.concatenate([np.ravel(x) for _, x in tree_leaves(grads)]).astype(self._m.dtype, copy=False)  # (n,)
         if not np.isfinite(g).all():
             raise FloatingPointError("the gradient has NaN or inf values")
         self.t += 1
@@ -196,7 +199,7 @@ class Adam:
         m += (1.0 - self.b1) * g
         v *= self.b2
         v += (1.0 - self.b2) * (g * g)
-        delta = F32(lr_t) * m / (np.sqrt(v) + F32(eps_t))                                        # (P,)
+        delta = F32(lr_t) * m / (np.sqrt(v) + F32(eps_t))                                        # (n,)
         i = 0
         for _, p in tree_leaves(params):
             p -= delta[i:i + p.size].reshape(p.shape)

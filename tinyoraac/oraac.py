@@ -138,6 +138,11 @@ def _behaviour(state: TrainState, params_vae, s, rng):
     return sample(params_vae, s, rng, state.low, state.high) if state.config.use_vae else None
 
 
+def _value(x):
+    """A metric: a float for one agent, a (P,) array for a population."""
+    return float(x) if np.ndim(x) == 0 else np.asarray(x, np.float64)
+
+
 def _step(state: TrainState, name: str, loss_fn, *args):
     """One Adam step of network ``name`` on ``loss_fn(params, *args)``; raises on a non-finite loss or gradient.
 
@@ -152,18 +157,13 @@ def _step(state: TrainState, name: str, loss_fn, *args):
         state.opts[name].step(state.params[name], grads)   # checks the gradient first
     except FloatingPointError:
         raise FloatingPointError(f"the {name} gradient has NaN or inf values at step {state.step + 1}") from None
-    return float(loss) if np.ndim(loss) == 0 else np.asarray(loss)
+    return _value(loss)
 
 
 def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
     """L_actor(θ) = −E_s[D(Z_w(s, π_θ(s); ·))] ≈ −mean over s and k of Z_w(s, π_θ(s); β(u_k)) (eq. 3.2, 4)."""
     a = policy(actor_params, s, b, lam, low, high)      # (B, A)
     return -agent_mean(critic(critic_params, s, a, tau_k), 2)    # (B, K) -> scalar
-
-
-def _value(x):
-    """A metric: a float for one agent, a (P,) array for a population."""
-    return float(x) if np.ndim(x) == 0 else np.asarray(x, np.float64)
 
 
 def actor_turn(state: TrainState) -> bool:

@@ -47,9 +47,13 @@ class AgentAdam:
         raise TinyOraacError("this agent is trained by its population: call population.update, not its Adam")
 
 
-def _settings(state) -> dict:
-    """An agent's config without its seed: what the agents of one population must share."""
-    return {k: v for k, v in state.config.to_dict().items() if k != "seed"}
+def _same_but_seed(configs, what: str) -> None:
+    """Raise :class:`TinyOraacError`, naming the fields, unless ``configs`` (with ``to_dict``) differ only in
+    their seed."""
+    plain = [{k: v for k, v in c.to_dict().items() if k != "seed"} for c in configs]
+    diff = sorted({k for x in plain[1:] for k in x.keys() | plain[0].keys() if x.get(k) != plain[0].get(k)})
+    if diff or any(type(c) is not type(configs[0]) for c in configs):
+        raise TinyOraacError(f"the {what} of a population may differ only in their seed; these differ: {diff}")
 
 
 def stack(states: list):
@@ -60,10 +64,8 @@ def stack(states: list):
     first = states[0]
     if first.config.use_vae:
         raise TinyOraacError("populations train agents without a VAE (RAAC, D4PG, WCPG); train O-RAAC alone")
+    _same_but_seed([st.config for st in states], "agents")
     for st in states[1:]:
-        if type(st.config) is not type(first.config) or _settings(st) != _settings(first):
-            diff = sorted(k for k in _settings(first) if _settings(st).get(k) != _settings(first)[k])
-            raise TinyOraacError(f"the agents of a population may differ only in their seed; these differ: {diff}")
         if st.step != first.step or any(st.opts[k].t != first.opts[k].t for k in first.opts):
             raise TinyOraacError("the agents of a population must be at the same update step")
         for k in ("low", "high", "s_mean", "s_std"):
@@ -110,10 +112,7 @@ def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progr
     P = len(configs)
     if P == 0:
         raise TinyOraacError("give at least one config")
-    plain = [{k: v for k, v in c.to_dict().items() if k != "seed"} for c in configs]
-    if any(x != plain[0] for x in plain[1:]):
-        diff = sorted(k for x in plain[1:] for k in x if x[k] != plain[0][k])
-        raise TinyOraacError(f"the runs of a population may differ only in their seed; these differ: {diff}")
+    _same_but_seed(configs, "runs")
     module = online.ALGOS[configs[0].algo][0]
     descs, dirs = descs or [None] * P, checkpoint_dirs or [None] * P
     seen = SimpleNamespace(requested=False)   # Ctrl-C as the runs see it: set between rounds, so all stop together

@@ -30,7 +30,7 @@ from . import oraac
 from .actor import init_actor, policy
 from .distortions import normal_pdf, normal_ppf
 from .nn import F32, Adam, agent_mean, init_mlp, mlp, polyak, tree_copy
-from .oraac import _step  # value_and_grad, NaN checks of loss and gradient, one Adam step
+from .oraac import _step  # make_vjp, NaN checks of loss and gradient, one Adam step
 from .utils import TinyOraacError, as_generator
 from .vae import init_vae, sample, vae_loss
 
