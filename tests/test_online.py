@@ -250,15 +250,22 @@ def _final(algo, seed):
     return evaluate.summary(evaluate.evaluate(car_env.make, online.act_fn(hist), 50, seed=99))
 
 
-def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it():
-    """Table 2's split, end to end, on seed 1 of the default run (python -m tinyoraac.car): RAAC saturates the
-    speed below 1 (0 risky steps in 34 time points; the paper: 0 and 33), D4PG accelerates through the limit
-    (13 risky, 24 time points, as in the paper). RAAC does this on all 3 seeds of the default run and on 4 of the
-    paper's 5 (``--seeds 0 1 2 3 4``, docs/car.md); the slow test below checks that."""
-    raac, d4pg = _final("raac", 1), _final("d4pg", 1)
-    assert raac["risky_steps"] == 0 and raac["duration"] < 40, raac
-    assert d4pg["risky_steps"] >= 10 and d4pg["mean"] > 60 and d4pg["duration"] <= 25, d4pg
-    assert raac["cvar_0.1"] > d4pg["cvar_0.1"] and d4pg["mean"] > raac["mean"], (raac, d4pg)
+def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it(tmp_path):
+    """Table 2's split, end to end, on the default run's 3 seeds (``python -m tinyoraac.car``, RAAC and D4PG, each
+    algorithm's seeds as one population in a worker of its own): RAAC saturates the speed below 1 on most seeds
+    (0 risky steps; the paper: 0 risky in 33 time points), D4PG accelerates through the limit on every seed (13
+    risky, 24 time points, as in the paper), and over the seeds RAAC has the higher CVaR_0.1 and D4PG the higher
+    mean. Which seeds RAAC keeps safe depends on the machine's floating-point kernels (docs/car.md: 3 of 3 on
+    one machine, 2 of 3 on another), so the check is on the majority, not on one seed."""
+    from tinyoraac import car
+    res = car.run(car.CarConfig(algos=("raac", "d4pg"), eval_episodes=50, workers=2, checkpoint_every=0,
+                                out=str(tmp_path)), progress=False)["algorithms"]
+    raac, d4pg = res["RAAC"], res["D4PG"]
+    safe = [s["risky_steps"] == 0 and s["total_steps"] < 41 for s in raac["per_seed"]]
+    assert sum(safe) >= 2, raac["per_seed"]
+    assert all(s["risky_steps"] >= 10 and s["mean"] > 60 and s["total_steps"] <= 26 for s in d4pg["per_seed"]), d4pg
+    cvar, mean = ({k: v["summary"][m]["mean"] for k, v in res.items()} for m in ("cvar_0.1", "mean"))
+    assert cvar["RAAC"] > cvar["D4PG"] and mean["D4PG"] > mean["RAAC"], (cvar, mean)
 
 
 @pytest.mark.slow
