@@ -66,6 +66,8 @@ class ARSConfig:
     eval_episodes: int = 5         # episodes per evaluation
     workers: int = 2               # rollout processes
     hidden: int = 0                # 0: linear policy; H > 0: one hidden layer of H tanh units
+    speed_cap: float = 0.0         # > 0: forward velocity above this earns nothing in training (a gait's speed)
+    action_noise: float = 0.0      # std of Gaussian noise on training and selection actions (0 = none)
 
 
 # Settings that produced the shipped policies (probed: see docs/datasets.md).
@@ -95,35 +97,43 @@ def _init_worker(env: str) -> None:
     _ENV = _make_raw_env(env)
 
 
-def rollout(env, M, mean, std, horizon: int, seed: int, shift: float = 0.0, flip_limit: float = 0.0,
-            hidden: int = 0):
-    """One episode of the policy with parameters ``M`` (linear, or the MLP's θ when ``hidden`` > 0).
-    Returns (return of r − shift, steps, Σs, Σs², true return)."""
+def rollout(env, M, mean, std, horizon: int, seed: int, cfg: ARSConfig):
+    """One episode of the policy with parameters ``M`` (linear, or the MLP's θ when ``cfg.hidden`` > 0).
+
+    The training reward is r − shift − max(0, v − speed_cap) (v the forward velocity; no cap when 0), with
+    ``cfg.action_noise`` on the actions (drawn from ``default_rng([seed, 1])``) and the episode cut at
+    ``cfg.flip_limit``. Returns (training return, steps, Σs, Σs², the same return without the shift,
+    true return of r)."""
     obs, _ = env.reset(seed=int(seed))
-    total = true_total = 0.0
+    total = scored = true_total = 0.0
     s_sum, s_sq = np.zeros_like(mean), np.zeros_like(mean)
+    noise = np.random.default_rng([int(seed), 1]) if cfg.action_noise else None
     for t in range(horizon):
         s_sum += obs
         s_sq += obs * obs
-        a = forward(M, (obs - mean) / std, hidden)
-        obs, r, terminated, _, _ = env.step(a)
-        total += r - shift
+        a = forward(M, (obs - mean) / std, cfg.hidden)
+        if noise is not None:
+            a = np.clip(a + cfg.action_noise * noise.standard_normal(a.shape), -1.0, 1.0)
+        obs, r, terminated, _, info = env.step(a)
+        capped = r - max(0.0, info["x_velocity"] - cfg.speed_cap) if cfg.speed_cap else r
+        total += capped - cfg.shift
+        scored += capped
         true_total += r
-        if terminated or (flip_limit and abs(obs[1]) > flip_limit):
-            return total, t + 1, s_sum, s_sq, true_total
-    return total, horizon, s_sum, s_sq, true_total
+        if terminated or (cfg.flip_limit and abs(obs[1]) > cfg.flip_limit):
+            return total, t + 1, s_sum, s_sq, scored, true_total
+    return total, horizon, s_sum, s_sq, scored, true_total
 
 
 def _pair_task(args):
-    M, mean, std, delta, noise, horizon, seed, shift, flip, hidden = args
-    plus = rollout(_ENV, M + noise * delta, mean, std, horizon, seed, shift, flip, hidden)
-    minus = rollout(_ENV, M - noise * delta, mean, std, horizon, seed, shift, flip, hidden)
+    M, mean, std, delta, horizon, seed, cfg = args
+    plus = rollout(_ENV, M + cfg.noise * delta, mean, std, horizon, seed, cfg)
+    minus = rollout(_ENV, M - cfg.noise * delta, mean, std, horizon, seed, cfg)
     return plus, minus
 
 
 def _eval_task(args):
-    M, mean, std, horizon, seed, flip, hidden = args
-    return rollout(_ENV, M, mean, std, horizon, seed, flip_limit=flip, hidden=hidden)[4]
+    M, mean, std, horizon, seed, cfg, key = args
+    return rollout(_ENV, M, mean, std, horizon, seed, cfg)[key]
 
 
 def make_pool(env: str, workers: int):
@@ -132,9 +142,11 @@ def make_pool(env: str, workers: int):
     return ctx.Pool(workers, initializer=_init_worker, initargs=(env,))
 
 
-def evaluate(pool, M, mean, std, horizon: int, seeds, flip_limit: float = 0.0, hidden: int = 0) -> np.ndarray:
-    """True (unshifted) returns of the deterministic policy, one per reset seed (``flip_limit`` as in training)."""
-    return np.array(pool.map(_eval_task, [(M, mean, std, horizon, int(s), flip_limit, hidden) for s in seeds]))
+def evaluate(pool, M, mean, std, horizon: int, seeds, cfg: ARSConfig, scored: bool = True) -> np.ndarray:
+    """Returns of the policy, one per reset seed: by the training rules without the shift (``scored``: what
+    selection compares: capped speed, action noise, flip limit), or the plain gymnasium return of r."""
+    key = 4 if scored else 5
+    return np.array(pool.map(_eval_task, [(M, mean, std, horizon, int(s), cfg, key) for s in seeds]))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -195,7 +207,7 @@ def train(cfg: ARSConfig, verbose: bool = True, checkpoint_dir=None, checkpoint_
                 raise TrainingInterrupted(it, checkpoint_dir)
             if it % cfg.eval_every == 0 or it == cfg.iterations:
                 # selection uses the training episodes' end rule: a cheetah that flips scores low
-                rets = evaluate(pool, M, mean, std, horizon, eval_seeds, cfg.flip_limit, cfg.hidden)
+                rets = evaluate(pool, M, mean, std, horizon, eval_seeds, cfg)
                 ret = float(np.mean(rets))
                 snapshots.append((M.copy(), mean.copy(), std.copy(), ret, steps))
                 history.append({"iteration": it, "steps": steps, "eval_return": ret,
@@ -205,13 +217,12 @@ def train(cfg: ARSConfig, verbose: bool = True, checkpoint_dir=None, checkpoint_
                 break
             deltas = rng.standard_normal((cfg.n_directions, *M.shape))
             seeds = rng.integers(2**31, size=cfg.n_directions)
-            tasks = [(M, mean, std, deltas[k], cfg.noise, horizon, int(seeds[k]), cfg.shift, cfg.flip_limit,
-                      cfg.hidden) for k in range(cfg.n_directions)]
+            tasks = [(M, mean, std, deltas[k], horizon, int(seeds[k]), cfg) for k in range(cfg.n_directions)]
             results = pool.map(_pair_task, tasks)
             r_plus = np.array([p[0] for p, _ in results])
             r_minus = np.array([m[0] for _, m in results])
             for pair in results:  # merged in direction order: reproducible sums
-                for _, t, ss, sq, _ in pair:
+                for _, t, ss, sq, *_ in pair:
                     n, s_sum, s_sq = n + t, s_sum + ss, s_sq + sq
                     steps += t
             top = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:cfg.top]
@@ -246,11 +257,11 @@ def train_and_ship(cfg: ARSConfig, out_dir=POLICY_DIR, final_episodes: int = 20,
     flags = "".join(f" --{k.replace('_', '-')} {v}" for k, v in asdict(cfg).items()
                     if k not in ("env", "seed", "workers") and v != preset[k])
     command = f"python -m tinyoraac.behavior train {cfg.env} --seed {cfg.seed}{flags}"
-    out = {}
+    out, plain = {}, replace(cfg, flip_limit=0.0, action_noise=0.0)  # the plain task: no cut, no noise
     with make_pool(cfg.env, cfg.workers) as pool:
         for level, i in (("medium", medium), ("expert", expert)):
             M, mean, std, sel_ret, steps = run["snapshots"][i]
-            rets = evaluate(pool, M, mean, std, HORIZONS[cfg.env], seeds, hidden=cfg.hidden)
+            rets = evaluate(pool, M, mean, std, HORIZONS[cfg.env], seeds, plain, scored=False)
             meta = {"env": cfg.env, "env_id": ENV_IDS[cfg.env], "level": level, "horizon": HORIZONS[cfg.env],
                     "return_mean": float(rets.mean()), "return_std": float(rets.std()),
                     "return_min": float(rets.min()), "eval_episodes": final_episodes,
