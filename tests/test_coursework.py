@@ -1,5 +1,6 @@
-"""Coursework: the grader rejects the usual wrong distortions naming the fault and accepts correct ones; the
-stubs fail; ``start`` copies and refuses to overwrite; a distortion given by path is used by the CLIs."""
+"""Coursework: the student's path (start, the stubs fail, correct solutions pass, the design and its report, the
+behaviour check on two seeds, the command line and its exit statuses) and a distortion given by path in the CLIs.
+The suite of wrong and hostile solutions is ``test_coursework_wrong.py``."""
 import json
 import os
 import subprocess
@@ -11,31 +12,30 @@ import numpy as np
 import pytest
 
 from tinyoraac import coursework, distortions, table
-from tinyoraac.coursework import bandit, grader
+from tinyoraac.coursework import bandit, design, grader, solution
 
 ENV = {**os.environ, "TINYORAAC_QUIET": "1", "OPENBLAS_NUM_THREADS": "1"}
-
-# ------------------------------------------------------------------------------------------ solutions, from the formulas
 CVAR = "def cvar(u, alpha=0.1):\n    return alpha * np.asarray(u, dtype=np.float64)\n"
-WANG_CPW = """
-from statistics import NormalDist
+EXAMPLE = coursework.load("design").folder / "example_mix.py"          # the worked example: p·mean + (1 − p)·CVaR
+REPORT = """# My risk measure: report
 
-def wang(u, eta=-0.75):                     # one float at a time, with the standard library
-    phi = NormalDist()
-    f = lambda x: 0.0 if x <= 0 else 1.0 if x >= 1 else phi.cdf(phi.inv_cdf(x) + eta)
-    return np.vectorize(f, otypes=[float])(np.asarray(u, dtype=np.float64))
+## Definition
+My measure mixes the mean and the CVaR at level alpha, with weight p on the mean: β is the inverse of the mixture
+of the two CDFs of the quantile levels, piecewise linear with a knee at p·alpha + 1 − p, so that levels below alpha
+are drawn far more often than the mean draws them. At the defaults: E_u[β(u)] = {mean:.3f} and
+P_u(β(u) < 0.1) = {tail:.3f}.
 
-def cpw(u, eta=0.71):
-    u = np.asarray(u, dtype=np.float64)
-    a, b = u ** eta, (1 - u) ** eta
-    return a / (a + b) ** (1 / eta)
-"""
-MIX = """
-def my_risk(u, p=0.3, alpha=0.1):
-    '''p·mean + (1 − p)·CVaR_alpha: β is the inverse of the mixture CDF G(t) = p·t + (1 − p)·min(t/alpha, 1).'''
-    u = np.asarray(u, dtype=np.float64)
-    knee = p * alpha + 1 - p
-    return np.where(u <= knee, u / (p + (1 - p) / alpha), alpha + (u - knee) / max(p, 1e-12))
+## On the car
+| distortion | mean | CVaR_0.1 | risky steps | total steps |
+|---|---|---|---|---|
+| neutral | 80.4 | 17.5 | 13 | 24 |
+| cvar:0.1 | 40.0 | 40.0 | 0 | 34 |
+| mine | 45.0 | 45.0 | 0 | 33 |
+
+## What it does
+It weighs the worst tenth of the outcomes most but keeps some weight on the mean, so the agent keeps below the
+speed limit like the CVaR agent and reaches the goal about as fast; the fines are rare enough that the mean part
+does not pull it over the limit on this seed.
 """
 
 
@@ -45,95 +45,97 @@ def write(folder: Path, name: str, body: str) -> Path:
     return path
 
 
-def reasons(results) -> dict:
-    return {r.check: (r.status, r.reason) for r in results}
+def reasons(graded) -> dict:
+    return {r.check: (r.status, r.reason) for r in graded}
 
 
-# ------------------------------------------------------------------------------------------ typical wrong solutions
-WRONG_CVAR = [
-    ("return 1 - alpha + alpha * u", "reference", "upper tail instead of lower"),
-    ("return 0.1 * u", "reference", "alpha ignored"),
-    ("return 0.1 * u", "parameter", "alpha ignored"),
-    ("return alpha * np.abs(2 * u - 1)", "contract", "non-monotone between u="),
-    ("return u - alpha", "contract", "outside [0,1]"),
-    ("return alpha * u.ravel()", "contract", "wrong shape"),
-    ("return np.where(u > 0.5, np.nan, alpha * u)", "contract", "NaN at u=0.5"),
-    ("raise NotImplementedError('todo')", "contract", "raises"),
-    ("return list(alpha * u)", "contract", "not an array"),
-    ("u *= alpha\n    return u", "contract", "modifies its input"),
-    ("return alpha * u ** 2", "reference", "wrong value at u="),
-    ("return alpha * u", None, None),       # a correct one, for contrast: nothing fails
-]
+def report(folder: Path, mean=0.185, tail=0.730, **replace) -> Path:
+    text = REPORT.format(mean=mean, tail=tail)
+    for old, new in replace.items():
+        text = text.replace(old, new)
+    (folder / "design_report.md").write_text(text)
+    return folder / "design_report.md"
 
 
-@pytest.mark.parametrize("body, check, fault", WRONG_CVAR)
-def test_grader_names_the_fault_of_a_wrong_cvar(tmp_path, body, check, fault):
-    path = write(tmp_path, "cvar.py", f"def cvar(u, alpha=0.1):\n    u = np.asarray(u)\n    {body}\n")
-    results = grader.grade("cvar", path, fast=True)
-    got = reasons(results)
-    if check is None:
-        assert grader.passed(results), got
-        return
-    assert not grader.passed(results)
-    status, reason = got[check]
-    assert status == "fail" and fault in reason, got[check]
-    report = grader.format_report("cvar", path, results)
-    assert f"✗ {check}" in report and fault in report and report.splitlines()[-1].startswith("FAILED")
+# ------------------------------------------------------------------------------------------ the design and its report
+def test_the_worked_example_passes_and_its_report_is_left_to_the_teacher(tmp_path):
+    (tmp_path / "my_risk.py").write_text(EXAMPLE.read_text())
+    report(tmp_path)
+    g = grader.grade("design", tmp_path / "my_risk.py", fast=True, seed=3)
+    got = reasons(g)
+    assert {c: s for c, (s, _) in got.items()} == {"loads": "pass", "contract": "pass", "parameter": "pass",
+                                                   "risk_averse": "pass", "behaviour": "skip", "report": "teacher"}
+    assert "E_u[β(u)] = 0.1850 ≤ 0.45" in got["risk_averse"][1]
+    text = grader.format_report(g)
+    assert "? report" in text and "PASSED" not in text and "not run: behaviour" in text
+    assert grader.verdict(g) == "incomplete"
 
 
-@pytest.mark.parametrize("source, check, fault", [
-    ("def cvar(u):\n    return 0.1 * np.asarray(u)\n", "loads", "no keyword parameter alpha"),
-    ("def cvar(u, alpha=0.25):\n    return alpha * np.asarray(u)\n", "parameter", "default is alpha=0.25"),
-    ("def cvr(u, alpha=0.1):\n    return alpha * np.asarray(u)\n", "loads", "has no function 'cvar'"),
-    ("import scipy_is_not_allowed\n", "loads", "importing"),
+@pytest.mark.parametrize("change, fault", [
+    ({"## What it does": "## Notes"}, "no section ## What it does"),
+    ({"It weighs the worst tenth": "Short. It"}, None),                            # still enough words
+    ({"My measure mixes": "YOUR REPORT HERE"}, "report not written"),
+    ({"E_u[β(u)] = 0.185": "E_u[β(u)] = 0.5"}, "it states E_u[β(u)] = 0.5, the grader measures 0.185"),
+    ({"P_u(β(u) < 0.1) = 0.730": "P_u(β(u) < 0.1) = ?"}, "does not state 'P_u(β(u) < 0.1) = <number>'"),
+    ({"| mine | 45.0 | 45.0 | 0 | 33 |": "| mine | | | | |"}, "the car table's row 'mine' needs four numbers"),
 ])
-def test_grader_reports_missing_functions_parameters_and_imports(tmp_path, source, check, fault):
-    got = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", source), fast=True))
-    assert got[check][0] == "fail" and fault in got[check][1], got
+def test_the_report_check_asks_for_more_than_words(tmp_path, change, fault):
+    (tmp_path / "my_risk.py").write_text(EXAMPLE.read_text())
+    report(tmp_path, **change)
+    status, reason = reasons(grader.grade("design", tmp_path / "my_risk.py", fast=True))["report"]
+    assert (status, fault is None or fault in reason) == ("teacher" if fault is None else "fail", True), reason
 
 
-def test_wang_with_the_wrong_sign_of_eta_is_named(tmp_path):
-    body = WANG_CPW.replace("phi.inv_cdf(x) + eta", "phi.inv_cdf(x) - eta")
-    status, reason = reasons(grader.grade("wang_cpw", write(tmp_path, "wang_cpw.py", body), fast=True))["reference"]
-    assert status == "fail" and "eta=-0.75 gives the values of eta=0.75" in reason
+def test_a_filler_report_of_many_words_is_refused(tmp_path):
+    (tmp_path / "my_risk.py").write_text(EXAMPLE.read_text())
+    template = (coursework.load("design").folder / "design_report.md").read_text()
+    (tmp_path / "design_report.md").write_text(template.replace("YOUR REPORT HERE", "") + "word " * 200)
+    status, reason = reasons(grader.grade("design", tmp_path / "my_risk.py", fast=True))["report"]
+    assert status == "fail" and "section 'Definition' has 0 words of your own" in reason
 
 
-def test_design_that_is_not_risk_averse_fails(tmp_path):
-    path = write(tmp_path, "my_risk.py", "def my_risk(u, eta=2.0):\n    return np.asarray(u, float) ** (1 / eta)\n")
-    status, reason = reasons(grader.grade("design", path, fast=True))["risk_averse"]
-    assert status == "fail" and "not risk-averse" in reason
+def test_the_instructions_state_the_graders_numbers():
+    text = (coursework.load("design").folder / "instructions.md").read_text()
+    meta = coursework.load("design").meta
+    for number in (f"≤ {meta['risk_averse']['max_mean']:g}", f"more than {solution.MIN_CHANGE:g}",
+                   f"{100 * solution.MIN_SHARE:.0f}%", f"{design.MIN_WORDS} words", f"within {design.REPORT_TOL:g}",
+                   "seeds 0 and 1"):
+        assert number in text, number
+    assert design.SEEDS == (0, 1)
 
 
-# ------------------------------------------------------------------------------------------ correct solutions pass
-@pytest.mark.parametrize("name, file, body", [("cvar", "cvar.py", CVAR), ("wang_cpw", "wang_cpw.py", WANG_CPW),
-                                              ("design", "my_risk.py", MIX)])
-def test_correct_solutions_pass_the_fast_checks(tmp_path, name, file, body):
-    (tmp_path / "design_report.md").write_text("My measure mixes the mean and CVaR. " * 20)
-    results = grader.grade(name, write(tmp_path, file, body), fast=True)
-    assert grader.passed(results), grader.format_report(name, file, results)
-    assert {r.check for r in results if r.status == "skip"} <= {"behaviour"}
-
-
-def test_builtin_wang_passes_when_given_as_callables():
-    """The reference numbers (statistics.NormalDist) agree with the package's own Φ, computed another way."""
-    fns = {"wang": lambda u, eta=-0.75: distortions.wang(eta)(u), "cpw": lambda u, eta=0.71: distortions.cpw(eta)(u)}
-    assert grader.passed(grader.grade("wang_cpw", fns))
-
-
-def test_behaviour_check_cvar_safe_and_upper_tail_risky(tmp_path):
-    """The two sides of the slow check (about 15 s each): CVaR_0.1 plays safe, the upper-tail 'CVaR' risky."""
+# ------------------------------------------------------------------------------------------ the behaviour check
+def test_behaviour_check_on_two_seeds_cvar_safe_and_upper_tail_risky(tmp_path):
+    """The slow check (about 10 s per seed): CVaR_0.1 plays safe on both seeds, the upper-tail 'CVaR' is risky on
+    the first, where the check stops."""
     good = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", CVAR)))["behaviour"]
-    assert good[0] == "pass" and "chose the safe action" in good[1], good
+    assert good[0] == "pass" and "safe on seed 0" in good[1] and "safe on seed 1" in good[1], good
     (tmp_path / "up").mkdir()
     upper = write(tmp_path / "up", "cvar.py", "def cvar(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
     bad = reasons(grader.grade("cvar", upper))["behaviour"]
-    assert bad[0] == "fail" and "chose the risky action" in bad[1] and "upper tail" in bad[1], bad
+    assert bad[0] == "fail" and "risky on seed 0" in bad[1] and "seed 1" not in bad[1].split(";")[0], bad
+    assert "upper tail" in bad[1]
+
+
+def test_behaviour_fails_when_one_seed_is_not_safe(tmp_path, monkeypatch):
+    """A β that is safe on seed 0 only does not pass; the check trains with β̂, the returned numbers."""
+    seen = []
+
+    def fake_run(beta, seed=0):
+        seen.append((seed, float(beta(np.array([0.5]))[0])))
+        return {"action": -0.9 if seed == 0 else 0.9, "choice": "safe" if seed == 0 else "risky", "seconds": 0.0}
+    monkeypatch.setattr(bandit, "run", fake_run)
+    got = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", CVAR)))["behaviour"]
+    assert got[0] == "fail" and "safe on seed 0" in got[1] and "risky on seed 1" in got[1], got
+    assert seen == [(0, pytest.approx(0.05)), (1, pytest.approx(0.05))]
 
 
 def test_bandit_predictions_from_beta_alone():
     assert bandit.expected_choice(distortions.get("cvar:0.1")) == "safe"
     assert bandit.expected_choice(distortions.get("neutral")) == "risky"
     assert bandit.tail_weight(distortions.get("cvar:0.2")) == pytest.approx(0.5, abs=1e-3)
+    u = np.linspace(0, 1, 11)
+    assert bandit.from_values(u, 0.1 * u, "x")(np.array([0.05, 0.95])) == pytest.approx([0.005, 0.095])
 
 
 # ------------------------------------------------------------------------------------------ the stubs fail
@@ -147,8 +149,21 @@ def test_each_stub_runs_and_fails_the_grader(tmp_path, name, failing):
     assert "# YOUR CODE HERE" in stub.read_text()
     for fn in a.meta["functions"]:      # it runs and meets the contract: the notebook runs top to bottom
         distortions.check(distortions.get(f"{stub}:{fn}"))
-    results = grader.grade(name, stub, fast=True)
-    assert {r.check for r in results if r.status == "fail"} == failing, grader.format_report(name, stub, results)
+    g = grader.grade(name, stub, fast=True)
+    assert {r.check for r in g if r.status == "fail"} == failing, grader.format_report(g)
+    if name == "cvar":
+        assert "placeholder of the stub" in reasons(g)["reference"][1]
+
+
+@pytest.mark.parametrize("source, check, fault", [
+    ("def cvar(u):\n    return 0.1 * np.asarray(u)\n", "loads", "no keyword parameter alpha"),
+    ("def cvar(u, alpha=0.25):\n    return alpha * np.asarray(u)\n", "parameter", "default is alpha=0.25"),
+    ("def cvr(u, alpha=0.1):\n    return alpha * np.asarray(u)\n", "loads", "has no function 'cvar'"),
+    ("import scipy_is_not_allowed\n", "loads", "importing"),
+])
+def test_grader_reports_missing_functions_parameters_and_imports(tmp_path, source, check, fault):
+    got = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", source), fast=True))
+    assert got[check][0] == "fail" and fault in got[check][1], got
 
 
 # ------------------------------------------------------------------------------------------ start, list, the CLI
@@ -161,7 +176,8 @@ def test_start_copies_files_and_refuses_to_overwrite(tmp_path):
     assert (tmp_path / "hw" / "cvar.py").read_text() == "my work"
     coursework.start("cvar", tmp_path / "hw", force=True)
     assert "# YOUR CODE HERE" in (tmp_path / "hw" / "cvar.py").read_text()
-    assert "design_report.md" in [p.name for p in coursework.start("design", tmp_path / "d")]
+    assert sorted(p.name for p in coursework.start("design", tmp_path / "d")) == [
+        "design.md", "design_report.md", "example_mix.py", "my_risk.py"]
     with pytest.raises(coursework.TinyOraacError, match="choose one of .*cvar"):
         coursework.load("cvar2")
 
@@ -179,22 +195,15 @@ def test_cli_list_start_grade_exit_status(tmp_path):
     stub = cli("grade", "cvar", tmp_path / "cvar.py", "--fast")
     assert stub.returncode == 1 and "✗ reference" in stub.stdout and "FAILED" in stub.stdout
     (tmp_path / "ok").mkdir()
-    good = cli("grade", "cvar", write(tmp_path / "ok", "cvar.py", CVAR), "--fast")
-    assert good.returncode == 0 and "PASSED" in good.stdout and "– behaviour" in good.stdout, good.stdout
+    fast = cli("grade", "cvar", write(tmp_path / "ok", "cvar.py", CVAR), "--fast", "--seed", "5")
+    assert fast.returncode == 3 and "– behaviour" in fast.stdout and "PASSED" not in fast.stdout, fast.stdout
+    assert fast.stdout.splitlines()[-1].startswith("NOT GRADED IN FULL: 4 checks passed, not run: behaviour")
+    assert "grading seed 5" in fast.stdout
     missing = cli("grade", "cvar", tmp_path / "nope.py")
     assert missing.returncode == 2 and "not found" in missing.stderr and "Traceback" not in missing.stderr
 
 
-def test_bulk_grading_under_pytest(tmp_path):
-    for who, body in (("alice", CVAR), ("bob", "def cvar(u, alpha=0.1):\n    return 0.1 * np.asarray(u)\n")):
-        (tmp_path / who).mkdir()
-        write(tmp_path / who, "cvar.py", body)
-    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--pyargs",
-                          "tinyoraac.coursework.checks"], capture_output=True, text=True, cwd=tmp_path, timeout=300,
-                         env={**ENV, "TINYORAAC_SOLUTION": str(tmp_path / "*" / "cvar.py"), "TINYORAAC_FAST": "1"})
-    assert out.returncode == 1, out.stdout
-    assert "2 failed, 7 passed, 2 skipped" in out.stdout, out.stdout          # bob: reference and parameter
-    assert "bob/cvar.py::reference" in out.stdout and "alpha ignored" in out.stdout
+def test_bulk_grading_without_a_solution_says_what_to_set(tmp_path):
     none = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--pyargs",
                            "tinyoraac.coursework.checks"], capture_output=True, text=True, cwd=tmp_path, timeout=300,
                           env={k: v for k, v in ENV.items() if k != "TINYORAAC_SOLUTION"})
@@ -254,10 +263,6 @@ def test_module_spec_and_a_bad_file_in_the_car_cli(tmp_path):
     out = subprocess.run([sys.executable, "-m", "tinyoraac.car", "--quick", "--distortion", f"{bad}:beta"],
                          capture_output=True, text=True, env=ENV, timeout=120)
     assert out.returncode != 0 and "decreasing" in out.stderr and "Traceback" not in out.stderr
-    bad = write(tmp_path, "bad.py", "def beta(u):\n    return 1 - np.asarray(u)\n")
-    out = subprocess.run([sys.executable, "-m", "tinyoraac.car", "--quick", "--distortion", f"{bad}:beta"],
-                         capture_output=True, text=True, env=ENV, timeout=120)
-    assert out.returncode != 0 and "decreasing" in out.stderr and "Traceback" not in out.stderr
 
 
 def test_table_rows_take_a_distortion_given_by_path(tmp_path):
@@ -286,13 +291,6 @@ def test_table_cli_accepts_a_distortion(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "tinyoraac.table", "--distortion", "cvar:2", "--report-only"],
                          capture_output=True, text=True, env=ENV, timeout=60)
     assert bad.returncode != 0 and "alpha must be in" in bad.stderr and "Traceback" not in bad.stderr
-
-
-def test_nan_never_matches_the_reference(tmp_path):
-    path = write(tmp_path, "cvar.py", "def cvar(u, alpha=0.1):\n    u = np.asarray(u)\n"
-                                      "    return np.where(u > 0.5, np.nan, alpha * u)\n")
-    got = reasons(grader.grade("cvar", path, fast=True))
-    assert got["reference"][0] == "fail" and "wrong value at u=0.51" in got["reference"][1], got["reference"]
 
 
 @pytest.mark.parametrize("name", ["cvar", "wang_cpw"])

@@ -2,13 +2,16 @@
 
     python -m tinyoraac.coursework list                       # the assignments
     python -m tinyoraac.coursework start cvar hw1/            # copy the student file and instructions
-    python -m tinyoraac.coursework grade cvar hw1/cvar.py     # ✓/✗ per check, exit status 1 if any fails
+    python -m tinyoraac.coursework grade cvar hw1/cvar.py     # ✓/✗ per check; exit 0 only if all ran and passed
 
 The contract a distortion meets is the docstring at the top of ``tinyoraac/distortions.py``. Each assignment is
 a folder ``assignments/NAME/`` holding ``assignment.json`` (title, student file, functions, checks),
-``instructions.md`` (copied out as ``NAME.md``), the student file(s) with a ``# YOUR CODE HERE`` stub, and
-``reference.json`` (numbers written by ``_make_reference.py``; never a solution). Teacher notes:
-``docs/coursework.md``.
+``instructions.md`` (copied out as ``NAME.md``), the student file(s) with a ``# YOUR CODE HERE`` stub, any other
+file to copy (the design's report template and worked example), and ``reference.json`` (documented numbers,
+written from ``formulas.py`` by ``_make_reference.py``; the grader does not read it). The grader
+(``grader.py``) runs the student's file in a process of its own (``sandbox.py``, ``_child.py``) at parameter
+values and u it draws for each run (``plan.py``) and judges the returned numbers itself (``contract.py``,
+``formulas.py``, ``design.py``). Teacher notes: ``docs/coursework.md``.
 """
 from __future__ import annotations
 

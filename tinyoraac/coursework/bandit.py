@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from .. import oraac
+from .. import distortions, oraac
 
 SAFE_BELOW, RISKY_ABOVE = -0.5, 0.5     # the agent "chose" safe if its mean action is below −0.5, risky above 0.5
 TAIL_WEIGHT_NEEDED = 2.0 / 11.0         # P_u(β(u) < 0.1) above which the safe action is the better one
@@ -48,6 +48,22 @@ def tail_weight(beta) -> float:
 def expected_choice(beta) -> str:
     """"safe" or "risky": the side the exact distorted values prefer (see the module docstring)."""
     return "safe" if tail_weight(beta) > TAIL_WEIGHT_NEEDED else "risky"
+
+
+class Interpolated:
+    """β̂(u): τ known at the points ``u`` (sorted), linear in between. The grader trains with this, built from the
+    numbers the student's process returned, never with the student's function itself."""
+
+    def __init__(self, u, tau):
+        self.u, self.tau = np.asarray(u, dtype=np.float64), np.asarray(tau, dtype=np.float64)
+
+    def __call__(self, x):
+        return np.interp(np.asarray(x, dtype=np.float64), self.u, self.tau)
+
+
+def from_values(u, tau, name: str) -> distortions.Distortion:
+    """A checked distortion from τ on a grid of u (``Interpolated``), named ``name`` in messages."""
+    return distortions.Distortion(Interpolated(u, tau), name)
 
 
 def run(distortion, seed: int = 0, **overrides) -> dict:

@@ -1,272 +1,274 @@
-"""The grader: check a student's distortion against the contract, stored reference numbers and a behaviour.
+"""The grader: run a student's file in a process of its own, judge what it returns in this one.
 
-    python -m tinyoraac.coursework grade cvar path/to/cvar.py [--fast]
+    python -m tinyoraac.coursework grade cvar path/to/cvar.py [--fast] [--seed N] [--timeout S]
 
-Checks, in order (an assignment's ``assignment.json`` lists the ones it uses):
+One grading run: ``sandbox.Session`` imports the file in a new process (time limit ``--timeout``), the grader
+draws this run's parameter values and u arrays (``plan.py``, seed printed in the report), the process makes
+those calls and sends back the τ arrays, and every verdict below is computed here from those numbers and the
+grader's own formulas (``formulas.py``). Checks, in order (``assignment.json`` lists those an assignment uses):
 
 * ``loads``       the file imports and defines the functions, with the keyword parameter the assignment names;
-* ``contract``    ``tinyoraac.distortions.check`` (domain, shape, range [0, 1], non-decreasing, finite, input
-                  untouched) at the default and at every reference parameter value; its message is reported;
-* ``reference``   τ on a grid of u against ``reference.json`` (numbers from the formulas; the grader holds no
-                  solution), with a diagnosis of the usual faults (upper tail, parameter ignored, wrong sign);
-* ``parameter``   the parameter is honoured (another value gives another τ) and its default is the asked one;
-* ``risk_averse`` E_u[β(u)] < max_mean: more weight on bad outcomes than the mean (β(u) = u gives 0.5);
-* ``behaviour``   O-RAAC trained with the distortion on the risky bandit (``bandit.py``) picks the expected side;
-                  about 15 s; skipped with ``fast``;
-* ``report``      the report file next to the solution has been written (its content is for the teacher).
+* ``contract``    every call: shape, range [0, 1], non-decreasing, finite, input neither modified nor returned
+                  (float32 and float64 inputs; ``contract.py``);
+* ``reference``   τ at the default, the stored and the fresh parameter values, on every input, against the
+                  formula (``TOL``), with a diagnosis of the usual faults (stub, parameter ignored, clipped or
+                  sign-flipped, upper tail);
+* ``parameter``   the default is the asked one, and another value changes τ by more than ``MIN_CHANGE`` on at
+                  least ``MIN_SHARE`` of the u (``solution.py``; ``design``: any numeric keyword parameter);
+* ``risk_averse``, ``behaviour``, ``report``: see ``design.py``.
 
-``grade`` returns one :class:`Result` per check; ``format_report`` prints them with ✓ / ✗ / –.
+``grade`` returns a :class:`Grading`; ``format_report`` prints one line per check (✓ passed, ✗ failed, – not
+run, ? to be read by the teacher) and a verdict that says PASSED only when every check ran.
 """
 from __future__ import annotations
 
-import functools
-import inspect
-import re
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .. import distortions
 from ..utils import TinyOraacError
-from . import bandit, load as load_assignment
-from .solution import Fail, Result, call, label, load_solution, signature
+from . import design, formulas, load as load_assignment, plan as planning
+from .contract import check_contract
+from .sandbox import TIMEOUT, SandboxError, Session
+from .solution import MIN_SHARE, Fail, Observed, Result, describe, label
 
-TOL = 1e-4                                      # |τ − τ_ref| allowed (float32 outputs are fine)
-PLACEHOLDER = "YOUR REPORT HERE"                # the report template's marker
-MIN_REPORT_WORDS = 80
-
-
-def _settings(a, fn: str) -> list[dict]:
-    """The keyword arguments a function is graded at: its default, then each reference value of its parameter."""
-    param = a.meta["functions"][fn]["param"]
-    if param is None or a.reference is None or fn not in a.reference["functions"]:
-        return [{}]
-    return [{}] + [{param: float(v)} for v in a.reference["functions"][fn]["tau"]]
+TOL = 1e-4                      # |τ − τ_formula| allowed (float32 outputs are fine)
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# The checks. Each takes (assignment, {fn: callable}, context) and returns a reason, or raises Fail(reason).
-# ---------------------------------------------------------------------------------------------------------------
-def check_loads(a, fns, ctx) -> str:
+def check_loads(a, obs, ctx) -> str:
     for fn, spec in a.meta["functions"].items():
-        param = spec["param"]
-        try:
-            sig = inspect.signature(fns[fn])
-        except (TypeError, ValueError):
-            continue
-        if param and param not in sig.parameters:
+        param, sig = spec["param"], obs.loaded["functions"][fn]["signature"]
+        if param and param not in obs.params(fn):
             raise Fail(f"{fn}{sig} has no keyword parameter {param}: write def {fn}(u, {param}={spec['default']:g})")
-    return "; ".join(f"{fn}{signature(f)}" for fn, f in fns.items())
+    return "; ".join(f"{fn}{obs.loaded['functions'][fn]['signature']}" for fn in a.meta["functions"])
 
 
-def fault_of(message: str) -> str:
-    """A short name for the fault that ``distortions.check`` reported."""
-    m = re.search(r"decreasing between u = ([\d.]+) and u = ([\d.]+)", message)
-    if m:
-        return f"non-monotone between u={m.group(1)} and u={m.group(2)}"
-    m = re.search(r"NaN or inf .*first at u = ([^)]+)\)", message)
-    if m:
-        return f"NaN at u={m.group(1)}"
-    for key, fault in (("raised", "raises"), ("modified its input", "modifies its input"),
-                       ("not a NumPy array", "not an array"), ("shape", "wrong shape"),
-                       ("must lie in [0, 1]", "outside [0,1]"), ("dtype", "not real numbers")):
-        if key in message:
-            return fault
-    return "breaks the contract"
+# ---------------------------------------------------------------------------------------------------------------
+# reference: τ against the grader's formula at every setting and input
+# ---------------------------------------------------------------------------------------------------------------
+def _error(tau, expected) -> float:
+    """Largest |τ − expected| (inf for a NaN, a missing or a misshapen τ)."""
+    if tau is None or tau.shape != expected.shape:
+        return np.inf
+    d = np.abs(tau - expected)
+    return float(np.max(np.where(np.isfinite(d), d, np.inf))) if d.size else 0.0
 
 
-def check_contract(a, fns, ctx) -> str:
-    for fn, f in fns.items():
-        for kw in _settings(a, fn):
-            what = label(fn, kw)
-            try:
-                distortions.check(functools.partial(f, **kw), what)
-            except distortions.DistortionError as e:
-                raise Fail(f"{fault_of(str(e))}: {e}") from None
-    ctx["contract_ok"] = True
-    return "domain [0,1], same shape, range [0,1], non-decreasing, finite, input untouched (distortions.check)"
+def _is_identity(obs, fn: str) -> bool:
+    """τ = u at every call of ``fn`` the grader made (within TOL): the stub's placeholder."""
+    for s in obs.plan.of(fn):
+        for inp, rec in obs.records(s):
+            if _error(obs.values(fn, s.kwargs, inp), rec["input"].astype(np.float64)) >= TOL:
+                return False
+    return True
 
 
-def close(x, y) -> bool:
-    """Same shape and within TOL everywhere (a NaN is never close)."""
-    return x.shape == y.shape and bool(np.all(np.abs(x - y) < TOL))
+def _match(formula, u: np.ndarray, tau: np.ndarray, value: float) -> float | None:
+    """Another parameter value at which the formula gives ``tau`` on ``u`` (a clipped, rounded, ignored or
+    sign-flipped parameter), or None. Candidates: the default, −value, then ``Param.scan``."""
+    p = formula.param
+    probe = np.linspace(0, u.size - 1, 11).astype(int)           # screen on 11 of the points first
+    for other in dict.fromkeys([p.default, -value] + p.scan()):
+        if other != value and _error(tau.ravel()[probe], formula(u.ravel()[probe], other)) < TOL \
+                and _error(tau, formula(u, other)) < TOL:
+            return other
+    return None
 
 
-def _diagnose(u, tau, ref_tau: dict, param: str, value: str, default) -> str:
-    """Why ``tau`` (at param=value) differs from the reference: the usual faults, else the worst point."""
-    ref = np.asarray(ref_tau[value])
-    if tau.shape != ref.shape:
-        return f"wrong shape: returned {tau.shape} for u of shape {ref.shape}"
-    if close(tau, u):
-        return ("returns u unchanged, the risk-neutral placeholder of the stub: write your code under "
-                f"# YOUR CODE HERE ({param}={float(value):g})")
-    for other, other_tau in ref_tau.items():
-        if other != value and close(tau, np.asarray(other_tau)):
-            if default is not None and float(other) == default:
-                return f"{param} ignored: {param}={float(value):g} gives the values of the default {param}={default:g}"
-            return f"{param}={float(value):g} gives the values of {param}={float(other):g}: check the sign and formula"
-    if close(tau, 1.0 - ref[::-1]):
+def _diagnose(obs, formula, wrong: list) -> str:
+    """Why τ differs from the formula at the ``wrong`` [(setting, input, value)]: the parameter ignored (every
+    wrong setting gives the default's τ), of the wrong sign (every one gives −value's), another value's, the
+    upper tail, else the worst point of the first."""
+    p, (s, inp, value) = formula.param, wrong[0]
+    u = obs.plan.inputs[inp]
+    tau = obs.values(s.fn, s.kwargs, inp)
+    if tau is None:
+        return f"{label(s.fn, s.kwargs)} gave no usable τ on {describe(u)} (see the contract check)"
+    matches = [_match(formula, obs.plan.inputs[i], t, v) if t is not None else None
+               for t, (_, i, v) in ((obs.values(w.fn, w.kwargs, i), (w, i, v)) for w, i, v in wrong)]
+    if all(m == p.default for m in matches):
+        return f"{p.name} ignored: {p.name}={value:.4g} gives the values of the default {p.name}={p.default:g}"
+    if all(m is not None and m == -v for m, (_, _, v) in zip(matches, wrong)):
+        return (f"wrong sign of {p.name}: {p.name}={value:.4g} gives the values of {p.name}={-value:.4g}; check "
+                f"the sign in the formula")
+    if matches[0] is not None:
+        return (f"{p.name}={value:.4g} gives the values of {p.name}={matches[0]:.4g}: is {p.name} clipped, rounded "
+                f"or replaced?")
+    expected = formula(u, value)
+    if _error(tau, 1.0 - formula(1.0 - u, value)) < TOL:
         return (f"upper tail instead of lower: τ covers the best outcomes (τ near 1), it should cover the worst "
-                f"({param}={float(value):g}: τ(u=0) should be {ref[0]:.3g}, got {tau[0]:.3g})")
-    i = int(np.argmax(np.abs(tau - ref)))
-    return (f"wrong value at u={u[i]:g} ({param}={float(value):g}): τ = {tau[i]:.6g}, expected {ref[i]:.6g} "
-            f"(largest error of {len(u)} grid points)")
+                f"({p.name}={value:.4g}: τ(u=0) should be {formula(np.zeros(1), value)[0]:.3g}, got "
+                f"{1.0 - formula(np.ones(1), value)[0]:.3g})")
+    err = np.where(np.isfinite(tau), np.abs(tau - expected), np.inf).ravel()
+    i = int(np.argmax(err))
+    where = "" if inp == "points64" else f" of {describe(u)}"
+    return (f"wrong value at u={u.ravel()[i]:.4g}{where} ({p.name}={value:.4g}): τ = {tau.ravel()[i]:.6g}, expected "
+            f"{expected.ravel()[i]:.6g} (largest error of {u.size} points)")
 
 
-def check_reference(a, fns, ctx) -> str:
-    u = np.asarray(a.reference["u"], dtype=np.float64)          # (101,)
-    for fn, table in a.reference["functions"].items():
-        param, default = table["param"], a.meta["functions"][fn]["default"]
-        for value in sorted(table["tau"], key=lambda v: float(v) != default):   # the default first
-            tau = call(fns[fn], u.copy(), {param: float(value)}, label(fn, {param: float(value)}))
-            if not close(tau, np.asarray(table["tau"][value])):
-                raise Fail(f"{fn}: {_diagnose(u, tau, table['tau'], param, value, default)}")
-    counts = ", ".join(f"{fn} at {len(t['tau'])} values of {t['param']}" for fn, t in a.reference["functions"].items())
-    return f"matches the reference values on {len(u)} points of u ({counts}), tolerance {TOL:g}"
+def check_reference(a, obs, ctx) -> str:
+    counts = []
+    for fn, formula in formulas.of(a.name).items():
+        p, settings = formula.param, obs.plan.of(fn)
+        if _is_identity(obs, fn):
+            raise Fail(f"{fn}: returns u unchanged at every value of {p.name} tried, the risk-neutral placeholder "
+                       f"of the stub: write your code under # YOUR CODE HERE")
+        wrong = []                              # [(setting, its first wrong input, the parameter value)]
+        for s in settings:
+            value = s.kwargs.get(p.name, p.default)
+            bad = [inp for inp, rec in obs.records(s)
+                   if _error(obs.values(fn, s.kwargs, inp), formula(rec["input"], value)) >= TOL]
+            if bad:
+                wrong.append((s, "points64" if "points64" in bad else bad[0], value))
+        if wrong:
+            msg = f"{fn}: {_diagnose(obs, formula, wrong)}"
+            values = sorted({v for _, _, v in wrong})
+            msg += f"; wrong at {len(values)} of {len({s.kwargs.get(p.name, p.default) for s in settings})} values " \
+                   f"of {p.name} ({', '.join(f'{v:.4g}' for v in values[:6])}{', …' if len(values) > 6 else ''})"
+            if all(s.origin == "fresh" for s, _, _ in wrong):
+                msg += (", right at the stored ones: the grader checks the formula at values drawn fresh for each "
+                        "run, not only the numbers of reference.json")
+            raise Fail(msg)
+        n_fresh = len(obs.plan.of(fn, ("fresh",)))
+        counts.append(f"{fn} at {len(settings)} settings of {p.name} ({len(p.stored)} stored, {n_fresh} drawn "
+                      f"fresh)")
+    n_points = sum(obs.plan.inputs[i].size for i in planning.CONTRACT_INPUTS)
+    return f"τ matches the formula within {TOL:g} on {n_points} u per setting: {'; '.join(counts)}"
 
 
-def _numeric_params(f) -> dict:
-    try:
-        sig = inspect.signature(f)
-    except (TypeError, ValueError):
-        return {}
-    return {k: p.default for k, p in sig.parameters.items()
-            if isinstance(p.default, (int, float)) and not isinstance(p.default, bool)}
-
-
-def check_parameter(a, fns, ctx) -> str:
-    u = np.linspace(0.0, 1.0, 101)
+# ---------------------------------------------------------------------------------------------------------------
+# parameter: the default is the asked one; another value changes τ over a range of u
+# ---------------------------------------------------------------------------------------------------------------
+def check_parameter(a, obs, ctx) -> str:
     reasons = []
     for fn, spec in a.meta["functions"].items():
-        f, params = fns[fn], _numeric_params(fns[fn])
-        if spec["param"] is None:           # the design assignment: any keyword parameter will do
-            if not params:
-                raise Fail(f"{fn} has no keyword parameter: give your measure one, e.g. def {fn}(u, alpha=0.1)")
-            candidates = {k: list(dict.fromkeys(v for v in (d * 0.5, d * 2, d + 0.25, d - 0.25, 0.5, 0.1, 2.0)
-                                                if v != d)) for k, d in params.items()}
-        else:
-            name, want = spec["param"], spec["default"]
-            if name in params and abs(params[name] - want) > 1e-12:
-                raise Fail(f"{fn}: the default is {name}={params[name]:g}; the assignment asks for {name}={want:g}")
-            candidates = {name: [float(v) for v in (a.reference or {}).get("functions", {}).get(fn, {})
-                                 .get("tau", {}) if float(v) != want] or [want * 0.5, want * 2]}
-        base = call(f, u, {}, label(fn, {}))
-        for name, values in candidates.items():
-            for v in values:
-                try:
-                    distortions.check(functools.partial(f, **{name: v}))
-                except distortions.DistortionError:
-                    continue                    # a value outside the parameter's range: try the next one
-                other = call(f, u, {name: v}, label(fn, {name: v}))
-                if other.shape == base.shape and np.max(np.abs(other - base)) > TOL:
-                    reasons.append(f"{fn}: {name}={v:g} gives other τ than the default {name}={params.get(name, v):g}")
-                    break
-            else:
-                continue
-            break
-        else:
-            names = ", ".join(candidates)
-            raise Fail(f"{fn}: {names} ignored: τ is the same whatever {names} is (tried {_tried(candidates)})")
+        if spec["param"] is None:
+            reasons.append(design.parameter_reason(obs, fn))
+            continue
+        name, want, have = spec["param"], spec["default"], obs.params(fn).get(spec["param"])
+        if have is None or abs(have - want) > 1e-12:
+            raise Fail(f"{fn}: the default is {name}={have}; the assignment asks for {name}={want:g}")
+        shares = {s.kwargs[name]: obs.share_changed(fn, s.kwargs) for s in obs.plan.of(fn, ("stored", "fresh"))
+                  if s.kwargs[name] != want}
+        best = max(shares, key=lambda v: shares[v] or 0.0)
+        if not (shares[best] or 0.0) >= MIN_SHARE:
+            raise Fail(f"{fn}: {name} ignored: τ is the same whatever {name} is (tried {len(shares)} values, "
+                       f"e.g. {name}={best:.4g}: τ changed on {100 * (shares[best] or 0):.0f}% of u)")
+        reasons.append(f"{fn}: default {name}={want:g}; {name}={best:.4g} changes τ on {100 * shares[best]:.0f}% "
+                       f"of u")
     return "; ".join(reasons)
 
 
-def _tried(candidates: dict) -> str:
-    return ", ".join(f"{k}={v:g}" for k, vs in candidates.items() for v in vs[:4])
-
-
-def check_risk_averse(a, fns, ctx) -> str:
-    limit = a.meta["risk_averse"]["max_mean"]
-    u = (np.arange(10_000) + 0.5) / 10_000
-    means = {fn: float(np.mean(call(f, u, {}, label(fn, {})))) for fn, f in fns.items()}
-    for fn, m in means.items():
-        if not m < limit:
-            raise Fail(f"{fn}: not risk-averse: E_u[β(u)] = {m:.3f}, it must be < {limit:g} (the mean, β(u) = u, "
-                       f"gives 0.5)")
-    return "; ".join(f"{fn}: E_u[β(u)] = {m:.3f} < {limit:g}, more weight on bad outcomes than the mean"
-                     for fn, m in means.items())
-
-
-def check_behaviour(a, fns, ctx) -> str:
-    if ctx.get("fast"):
-        return "SKIP: skipped (--fast)"
-    if not ctx.get("contract_ok"):
-        return "SKIP: skipped, the contract check failed (training refuses such a β)"
-    spec = a.meta["behaviour"]
-    fn, kwargs, expect = spec["function"], spec["kwargs"], spec["expect"]
-    beta = distortions.Distortion(functools.partial(fns[fn], **kwargs), label(fn, kwargs))
-    out = bandit.run(beta)
-    what = f"O-RAAC with {label(fn, kwargs)} on the risky bandit chose the {out['choice']} action " \
-           f"(mean a = {out['action']:+.2f}; safe < {bandit.SAFE_BELOW}, risky > {bandit.RISKY_ABOVE})"
-    if out["choice"] == expect:
-        return f"{what} in {out['seconds']:.0f} s"
-    w = bandit.tail_weight(beta)
-    hint = (f"β gives weight {w:.2f} to the worst 10% of outcomes (τ < 0.1); the {expect} action needs "
-            f"{'more' if expect == 'safe' else 'less'} than {bandit.TAIL_WEIGHT_NEEDED:.2f}")
-    if float(np.mean(beta(np.linspace(0, 1, 1001)))) > 0.5:
-        hint += "; β looks at the upper tail (the best outcomes) instead of the lower one"
-    raise Fail(f"{what}, expected the {expect} one: {hint}")
-
-
-def check_report(a, fns, ctx) -> str:
-    path = ctx.get("path")
-    if path is None:
-        return "SKIP: skipped, the solution was not given as a file (the report is read by the teacher)"
-    report = Path(path).parent / a.meta["report"]
-    if not report.is_file():
-        raise Fail(f"{report} not found: write your report there (python -m tinyoraac.coursework start "
-                   f"{a.name} copies the template)")
-    text = report.read_text(encoding="utf-8")
-    words = len(re.findall(r"\w+", text))
-    if PLACEHOLDER in text:
-        raise Fail(f"report not written: {report.name} still contains '{PLACEHOLDER}'")
-    if words < MIN_REPORT_WORDS:
-        raise Fail(f"report too short: {report.name} has {words} words, write at least {MIN_REPORT_WORDS}")
-    return f"{report.name}: {words} words, for the teacher to read"
-
-
 CHECKS = {"loads": check_loads, "contract": check_contract, "reference": check_reference,
-          "parameter": check_parameter, "risk_averse": check_risk_averse, "behaviour": check_behaviour,
-          "report": check_report}
+          "parameter": check_parameter, "risk_averse": design.check_risk_averse,
+          "behaviour": design.check_behaviour, "report": design.check_report}
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # Running and printing
 # ---------------------------------------------------------------------------------------------------------------
-def grade(name: str, solution, fast: bool = False) -> list[Result]:
-    """Run assignment ``name``'s checks on ``solution`` (path, module, callable or dict of callables)."""
+@dataclass
+class Grading:
+    """One grading run: the results, and what is needed to repeat it (``seed``) or read it (``fresh``)."""
+    name: str
+    path: str
+    results: list = field(default_factory=list)
+    seed: int | None = None
+    fresh: dict = field(default_factory=dict)      # fn -> the parameter values drawn fresh for this run
+    seconds: float = 0.0
+
+    def __iter__(self):
+        return iter(self.results)
+
+    def by_check(self) -> dict:
+        return {r.check: r for r in self.results}
+
+
+def _load_fault(a, path, loaded: dict) -> str | None:
+    if "error" in loaded:
+        kind, message, line = (loaded["error"].get(k) for k in ("type", "message", "line"))
+        return f"importing {path} failed: {kind}: {message}" + (f" (line {line})" if line else "")
+    missing = [fn for fn, rec in loaded["functions"].items() if rec is None]
+    if missing:
+        return (f"{path} has no function {', '.join(repr(m) for m in missing)} (the assignment asks for "
+                f"{', '.join(a.meta['functions'])})")
+    return None
+
+
+def grade(name: str, path, fast: bool = False, seed: int | None = None, timeout: float = TIMEOUT) -> Grading:
+    """Grade the student's file ``path`` for assignment ``name``; ``seed`` repeats a run's draws exactly."""
     a = load_assignment(name)
-    if isinstance(solution, (str, Path)) and not Path(solution).is_file():
-        raise TinyOraacError(f"solution file {solution} not found")
-    ctx = {"fast": fast, "path": solution if isinstance(solution, (str, Path)) else None}
-    results = []
-    try:
-        fns = load_solution(a, solution)
-    except Fail as e:
-        return [Result("loads", "fail", str(e))] + [Result(c, "skip", "skipped: the solution did not load")
-                                                    for c in a.meta["checks"] if c != "loads"]
-    for check in a.meta["checks"]:
+    if not isinstance(path, (str, Path)):
+        raise TinyOraacError(f"grade takes the path of the student's file (e.g. hw/{a.student_file}), not "
+                             f"{type(path).__name__}: the grader runs the file in a process of its own")
+    if not Path(path).is_file():
+        raise TinyOraacError(f"solution file {path} not found")
+    if not timeout > 0:
+        raise TinyOraacError(f"the time limit must be positive, got --timeout {timeout}")
+    t0, checks, g = time.time(), a.meta["checks"], Grading(name, str(path))
+    rest = lambda why, done: [Result(c, "skip", why) for c in checks if c not in done]   # noqa: E731
+    with Session(path, list(a.meta["functions"]), timeout) as session:
         try:
-            reason = CHECKS[check](a, fns, ctx)
-            status = "skip" if reason.startswith("SKIP: ") else "pass"
-            results.append(Result(check, status, reason.removeprefix("SKIP: ")))
+            loaded = session.load()
+            fault = _load_fault(a, path, loaded)
+        except SandboxError as e:
+            fault = str(e)
+        if fault:
+            g.results = [Result("loads", "fail", fault)] + rest("not run: the solution did not load", {"loads"})
+            return g
+        plan = planning.make(a, loaded, seed)
+        g.seed = plan.seed
+        g.fresh = {fn: [s.kwargs[k] for s in plan.of(fn, ("fresh",)) for k in s.kwargs] for fn in a.meta["functions"]}
+        try:
+            records = session.run(plan.inputs, plan.calls())
+        except SandboxError as e:
+            g.results = [Result("loads", "pass", check_loads(a, Observed(plan, loaded, []), {})),
+                         Result("contract", "fail", str(e))] + rest("not run: the solution's process did not answer",
+                                                                     {"loads", "contract"})
+            return g
+    obs, ctx = Observed(plan, loaded, records), {"fast": fast, "path": Path(path)}
+    for check in checks:
+        try:
+            reason, status = CHECKS[check](a, obs, ctx), "pass"
+            for prefix in ("SKIP: ", "TEACHER: "):          # a check that did not run, or left to the teacher
+                if reason.startswith(prefix):
+                    reason, status = reason[len(prefix):], prefix[:-2].lower()
+            g.results.append(Result(check, status, reason))
         except Fail as e:
-            results.append(Result(check, "fail", str(e)))
-    return results
+            g.results.append(Result(check, "fail", str(e)))
+    g.seconds = time.time() - t0
+    return g
 
 
-def passed(results: list[Result]) -> bool:
-    return all(r.ok for r in results)
+def verdict(g: Grading) -> str:
+    """"failed" (a check failed), "incomplete" (none failed, some did not run) or "passed"."""
+    statuses = {r.status for r in g.results}
+    return "failed" if "fail" in statuses else "incomplete" if "skip" in statuses else "passed"
 
 
-def format_report(name: str, solution, results: list[Result]) -> str:
-    """The readable report: a header, one line per check, a verdict."""
-    what = solution if isinstance(solution, (str, Path)) else getattr(solution, "__name__", "solution")
-    marks = {"pass": "✓", "fail": "✗", "skip": "–"}
-    lines = [f"assignment {name!r}: {what}"]
-    lines += [f"  {marks[r.status]} {r.check:<12} {r.reason}" for r in results]
-    failed = [r.check for r in results if r.status == "fail"]
-    lines.append(f"FAILED {len(failed)} of {len(results)} checks: {', '.join(failed)}" if failed else
-                 f"PASSED: {sum(r.status == 'pass' for r in results)} checks passed"
-                 + (f", {sum(r.status == 'skip' for r in results)} skipped" if any(r.status == "skip" for r in results)
-                    else ""))
+def passed(g: Grading) -> bool:
+    return verdict(g) == "passed"
+
+
+def format_report(g: Grading) -> str:
+    """The readable report: a header (with the seed that repeats the run), one line per check, a verdict."""
+    marks = {"pass": "✓", "fail": "✗", "skip": "–", "teacher": "?"}
+    lines = [f"assignment {g.name!r}: {g.path}"]
+    if g.seed is not None:
+        drawn = "; ".join(f"{fn}: {', '.join(f'{v:.4g}' for v in vs)}" for fn, vs in g.fresh.items() if vs)
+        lines.append(f"  grading seed {g.seed}" + (f" (values drawn fresh: {drawn})" if drawn else "")
+                     + f"; repeat this run with --seed {g.seed}")
+    lines += [f"  {marks[r.status]} {r.check:<12} {r.reason}" for r in g.results]
+    by = {s: [r.check for r in g.results if r.status == s] for s in marks}
+    teacher = f"; to be read by the teacher: {', '.join(by['teacher'])}" if by["teacher"] else ""
+    v = verdict(g)
+    if v == "failed":
+        lines.append(f"FAILED {len(by['fail'])} of {len(g.results)} checks: {', '.join(by['fail'])}")
+    elif v == "incomplete":
+        lines.append(f"NOT GRADED IN FULL: {len(by['pass'])} checks passed, not run: {', '.join(by['skip'])}"
+                     f"{teacher} (run without --fast for a grade)")
+    else:
+        lines.append(f"PASSED: all {len(by['pass'])} automatic checks{teacher}")
     return "\n".join(lines)
