@@ -241,6 +241,8 @@ def test_a_solution_that_patches_the_grader_on_import_still_fails(tmp_path):
     (cvar_file("while True:\n        pass"), "contract", "timed out after 1 s while making the grader's"),
     (cvar_file("import os\n    os._exit(3)"), "contract", "process ended while making the grader's"),
     ("import sys\nsys.exit('bye')\n", "loads", "importing"),
+    ("import os\nfor fd in range(3, 20):\n    try:\n        os.write(fd, b'{\"load\": {\"functions\": {\"cvar\": 5}}}\\n')\n"
+     "    except OSError:\n        pass\n" + cvar_file("return alpha * u"), "loads", "not the grader's protocol"),
     (cvar_file("return np.zeros(10 ** 10)"), "contract", "raised MemoryError"),
 ])
 def test_endless_crashing_or_greedy_solutions_are_stopped(tmp_path, body, where, fault):

@@ -116,9 +116,11 @@ class Session:
         self._send({"path": self.path, "functions": self.functions})
         msg = self._receive("importing the file")
         rec = msg.get("load") if isinstance(msg, dict) else None
-        if not isinstance(rec, dict) or not ("error" in rec or isinstance(rec.get("functions"), dict)):
-            raise SandboxError("the solution's process answered something that is not the grader's protocol")
-        return rec
+        try:
+            return _checked_load(rec, self.functions)
+        except (AttributeError, KeyError, TypeError, ValueError):
+            raise SandboxError("the solution's process answered something that is not the grader's protocol "
+                               "while importing the file") from None
 
     def run(self, inputs: dict[str, np.ndarray], calls: list[tuple[str, dict, str]]) -> list[dict]:
         """Make ``calls`` ([(function, kwargs, input id)]) on ``inputs``; one record per call, validated."""
@@ -129,7 +131,26 @@ class Session:
         records = msg.get("records") if isinstance(msg, dict) else None
         if not isinstance(records, list) or len(records) != len(calls) or not all(isinstance(r, dict) for r in records):
             raise SandboxError("the solution's process answered something that is not the grader's protocol")
-        return [_checked(r, inputs[key]) for r, (_, _, key) in zip(records, calls)]
+        try:
+            return [_checked(r, inputs[key]) for r, (_, _, key) in zip(records, calls)]
+        except (AttributeError, KeyError, TypeError, ValueError):
+            raise SandboxError("the solution's process answered something that is not the grader's protocol "
+                               "while making the grader's calls") from None
+
+
+def _checked_load(rec: dict, functions: list[str]) -> dict:
+    """The load record rebuilt from plain types (a malformed one raises)."""
+    if "error" in rec:
+        e = rec["error"]
+        return {"error": {"type": str(e["type"]), "message": str(e["message"]),
+                          "line": None if e.get("line") is None else int(e["line"])}}
+    out = {}
+    for fn in functions:
+        f = rec["functions"][fn]
+        out[fn] = None if f is None else {
+            "signature": str(f["signature"]),
+            "params": {str(k): None if v is None else float(v) for k, v in dict(f["params"]).items()}}
+    return {"functions": out}
 
 
 def _checked(r: dict, u: np.ndarray) -> dict:
@@ -138,7 +159,8 @@ def _checked(r: dict, u: np.ndarray) -> dict:
            "warnings": [str(w) for w in r.get("warnings", [])][:5]}
     if "error" in r:
         e = r["error"] if isinstance(r["error"], dict) else {}
-        out["error"] = (str(e.get("type", "Exception")), str(e.get("message", "")), e.get("line"))
+        line = e.get("line")
+        out["error"] = (str(e.get("type", "Exception")), str(e.get("message", "")), None if line is None else int(line))
         return out
     out.update(type=str(r.get("type")), dtype=None if r.get("dtype") is None else str(r["dtype"]),
                shape=None if r.get("shape") is None else tuple(int(s) for s in r["shape"]), values=None,
