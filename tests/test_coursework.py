@@ -14,6 +14,8 @@ import pytest
 from tinyoraac import coursework, distortions, table
 from tinyoraac.coursework import bandit, design, grader, solution
 
+from conftest import full_size
+
 ENV = {**os.environ, "TINYORAAC_QUIET": "1", "OPENBLAS_NUM_THREADS": "1"}
 CVAR = "def cvar(u, alpha=0.1):\n    return alpha * np.asarray(u, dtype=np.float64)\n"
 EXAMPLE = coursework.load("design").folder / "example_mix.py"          # the worked example: p·mean + (1 − p)·CVaR
@@ -105,15 +107,19 @@ def test_the_instructions_state_the_graders_numbers():
 
 
 # ------------------------------------------------------------------------------------------ the behaviour check
-def test_behaviour_check_on_two_seeds_cvar_safe_and_upper_tail_risky(tmp_path):
-    """The slow check (about 10 s per seed): CVaR_0.1 plays safe on both seeds, the upper-tail 'CVaR' is risky on
-    the first, where the check stops."""
+def test_behaviour_check_cvar_is_safe_on_both_seeds(tmp_path):
+    """The slow check end to end (about 10 s per seed): CVaR_0.1 plays safe on seeds 0 and 1."""
     good = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", CVAR)))["behaviour"]
     assert good[0] == "pass" and "safe on seed 0" in good[1] and "safe on seed 1" in good[1], good
-    (tmp_path / "up").mkdir()
-    upper = write(tmp_path / "up", "cvar.py", "def cvar(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not full_size(), reason="a second training (10 s), run with TINYORAAC_FULL=1 (make test-full)")
+def test_behaviour_check_upper_tail_is_risky_and_stops_at_the_first_seed(tmp_path):
+    """The failing side end to end (its logic is checked in the default suite with a stand-in training below)."""
+    upper = write(tmp_path, "cvar.py", "def cvar(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
     bad = reasons(grader.grade("cvar", upper))["behaviour"]
-    assert bad[0] == "fail" and "risky on seed 0" in bad[1] and "seed 1" not in bad[1].split(";")[0], bad
+    assert bad[0] == "fail" and "risky on seed 0" in bad[1] and "seed 1 (" not in bad[1], bad
     assert "upper tail" in bad[1]
 
 
@@ -128,6 +134,10 @@ def test_behaviour_fails_when_one_seed_is_not_safe(tmp_path, monkeypatch):
     got = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", CVAR)))["behaviour"]
     assert got[0] == "fail" and "safe on seed 0" in got[1] and "risky on seed 1" in got[1], got
     assert seen == [(0, pytest.approx(0.05)), (1, pytest.approx(0.05))]
+    upper = write(tmp_path, "up.py", "def cvar(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
+    seen.clear()
+    got = reasons(grader.grade("cvar", upper))["behaviour"]
+    assert "risky on seed 1" in got[1] and "upper tail" in got[1] and "weight 0.00" in got[1], got
 
 
 def test_bandit_predictions_from_beta_alone():
