@@ -168,6 +168,8 @@ def test_each_stub_runs_and_fails_the_grader(tmp_path, name, failing):
 @pytest.mark.parametrize("source, check, fault", [
     ("def cvar(u):\n    return 0.1 * np.asarray(u)\n", "loads", "no keyword parameter alpha"),
     ("def cvar(u, alpha=0.25):\n    return alpha * np.asarray(u)\n", "parameter", "default is alpha=0.25"),
+    ("def cvar(u, alpha=0.25):\n    return alpha * np.asarray(u)\n", "reference",
+     "called without alpha it gives the values of alpha=0.25; the default must be alpha=0.1"),
     ("def cvr(u, alpha=0.1):\n    return alpha * np.asarray(u)\n", "loads", "has no function 'cvar'"),
     ("import scipy_is_not_allowed\n", "loads", "importing"),
 ])

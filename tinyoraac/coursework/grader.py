@@ -86,8 +86,13 @@ def _diagnose(obs, formula, wrong: list) -> str:
     tau = obs.values(s.fn, s.kwargs, inp)
     if tau is None:
         return f"{label(s.fn, s.kwargs)} gave no usable τ on {describe(u)} (see the contract check)"
-    matches = [_match(formula, obs.plan.inputs[i], t, v) if t is not None else None
-               for t, (_, i, v) in ((obs.values(w.fn, w.kwargs, i), (w, i, v)) for w, i, v in wrong)]
+    matches = []                                # per wrong setting: the parameter value its τ belongs to
+    for w, i, v in wrong:
+        t = obs.values(w.fn, w.kwargs, i)
+        matches.append(None if t is None else _match(formula, obs.plan.inputs[i], t, v))
+    if len(wrong) == 1 and s.origin == "default" and matches[0] is not None:
+        return (f"called without {p.name} it gives the values of {p.name}={matches[0]:.4g}; the default must be "
+                f"{p.name}={p.default:g}")
     if all(m == p.default for m in matches):
         return f"{p.name} ignored: {p.name}={value:.4g} gives the values of the default {p.name}={p.default:g}"
     if all(m is not None and m == -v for m, (_, _, v) in zip(matches, wrong)):
@@ -98,9 +103,10 @@ def _diagnose(obs, formula, wrong: list) -> str:
                 f"or replaced?")
     expected = formula(u, value)
     if _error(tau, 1.0 - formula(1.0 - u, value)) < TOL:
+        i = int(np.argmin(u.ravel()))
         return (f"upper tail instead of lower: τ covers the best outcomes (τ near 1), it should cover the worst "
-                f"({p.name}={value:.4g}: τ(u=0) should be {formula(np.zeros(1), value)[0]:.3g}, got "
-                f"{1.0 - formula(np.ones(1), value)[0]:.3g})")
+                f"({p.name}={value:.4g}: at u={u.ravel()[i]:.3g} τ should be {expected.ravel()[i]:.3g}, got "
+                f"{tau.ravel()[i]:.3g})")
     err = np.where(np.isfinite(tau), np.abs(tau - expected), np.inf).ravel()
     i = int(np.argmax(err))
     where = "" if inp == "points64" else f" of {describe(u)}"
