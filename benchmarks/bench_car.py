@@ -4,7 +4,7 @@
     python benchmarks/bench_car.py --quick    # 5 blocks of 40
     python benchmarks/bench_car.py --population 5   # the population column for 5 seeds (default 3)
 
-``python -m tinyoraac.car`` spends almost all of its time in ``module.update`` (two per environment step, 30,000
+``python -m tinyoraac.car`` spends almost all of its time in ``agent.update`` (two per environment step, 30,000
 per run) and the n-step ``ReplayBuffer.sample`` before each. This prints the median time of each over repeated
 blocks on one BLAS thread, the projected seconds of one run's updates, and the machine's load average (another
 job on these shared 2-core machines slows every figure: compare figures from one run, and runs of this script
@@ -18,19 +18,21 @@ import argparse
 import os
 import time
 
-from tinyoraac import one_blas_thread
+from tinyoraac.lib import process
 
-one_blas_thread()
+process.start()  # one BLAS thread, glibc keeps freed memory: as the command does, before NumPy is imported
 
 import numpy as np  # noqa: E402
 
-from tinyoraac import car, online, population  # noqa: E402
 from tinyoraac.envs import car as car_env  # noqa: E402
+from tinyoraac.experiments import car  # noqa: E402
+from tinyoraac.training import online, population  # noqa: E402
+from tinyoraac.training.replay import ReplayBuffer  # noqa: E402
 
 
-def filled_buffer(rc: online.OnlineConfig, steps: int, rng) -> online.ReplayBuffer:
+def filled_buffer(rc: online.OnlineConfig, steps: int, rng) -> ReplayBuffer:
     """A replay buffer as the recipe fills it: prefix episodes of the car with random throttles."""
-    env, buf = car_env.make(), online.ReplayBuffer(2, 1, rc.buffer_size, rc.n_step, rc.gamma)
+    env, buf = car_env.make(), ReplayBuffer(2, 1, rc.buffer_size, rc.n_step, rc.gamma)
     obs, _ = env.reset(seed=0)
     plen, n = car.drive_to_random_speed(rng)[1], 0
     for _ in range(steps):
@@ -72,18 +74,18 @@ def main() -> None:
     for algo in cfg.algos:
         rc = cfg.run_config(algo, 0)
         rng = np.random.default_rng(0)
-        module = online.ALGOS[algo][0]
-        state = module.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), rng, car.S_MEAN, car.S_STD)
+        agent = online.ALGOS[algo][0]
+        state = agent.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), rng, car.S_MEAN, car.S_STD)
         buf = filled_buffer(rc, 5000, rng)
         batches = [buf.sample(rng, rc.batch_size, state.s_mean, state.s_std) for _ in range(16)]
         i = iter(range(10 ** 9))
-        up = median_ms(lambda: module.update(state, batches[next(i) % 16], rng), iters)
+        up = median_ms(lambda: agent.update(state, batches[next(i) % 16], rng), iters)
         sa = median_ms(lambda: buf.sample(rng, rc.batch_size, state.s_mean, state.s_std), iters)
-        states = [module.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), np.random.default_rng(s),
+        states = [agent.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), np.random.default_rng(s),
                               car.S_MEAN, car.S_STD) for s in range(P)]
         pop, rngs = population.stack(states), [np.random.default_rng(s) for s in range(P)]
         j = iter(range(10 ** 9))
-        up_pop = median_ms(lambda: population.update(module, pop, states, [batches[(next(j) + s) % 16]
+        up_pop = median_ms(lambda: population.update(agent, pop, states, [batches[(next(j) + s) % 16]
                                                                            for s in range(P)], rngs), iters) / P
         n = (cfg.env_steps - cfg.warmup) * rc.updates_per_step
         print(f"{algo:<6} {up:>9.2f} {sa:>9.3f} {n * (up + sa) / 1000:>7.0f} {up_pop:>15.2f} {up / up_pop:>8.2f}")

@@ -3,11 +3,14 @@
     python benchmarks/bench_oraac.py            # all sizes, 1 and 2 BLAS threads
     python benchmarks/bench_oraac.py --sizes cpu cpu-b64 cpu-half cpu-half-b64 --threads 1   # the size study
     python benchmarks/bench_oraac.py --quick    # fewer iterations
+    python benchmarks/bench_oraac.py --sizes cpu --threads 1 --layers fused plain   # the fused layer's gain
 
 Each (size, threads) pair runs in a fresh subprocess, because BLAS reads its thread count at import. For
 each it prints the median time of one update over repeated blocks, the matmul FLOPs of one update (counted
 by instrumenting every dense layer: forward 2·m·k·n, backward twice that for layers inside a gradient), the
-machine's measured float32 matmul throughput, and the ratio of the time to that physical limit.
+machine's measured float32 matmul throughput, and the ratio of the time to that physical limit. ``--layers``
+times the dense layer as ``lib/fused.py``'s primitive (``fused``, the default, ``nn.FUSED``) and as the plain
+``x @ W + b`` of ``nn.linear`` (``plain``, ``TINYORAAC_FUSED=0``).
 Hopper-sized problem: S = 11, A = 3. The machine's load average is printed: another job on these shared
 2-core machines slows every figure, so compare ratios from one run.
 """
@@ -20,7 +23,7 @@ import subprocess
 import sys
 import time
 
-from tinyoraac import BLAS_THREAD_VARS  # NumPy-free: the thread variables the package pins
+from tinyoraac.lib.process import BLAS_THREAD_VARS, keep_freed_memory  # NumPy-free
 
 SIZES = {"paper": "paper (critic 256, actor 400-300-300, VAE 750-750, B=256)",
          "authors-hopper": "authors' hopper (critic 128, B=128)",
@@ -35,10 +38,12 @@ VARIANTS = {"cpu-b64": dict(batch_size=64), "cpu-half": HALF, "cpu-half-b64": di
 
 def worker(size: str, iters: int) -> dict:
     """Runs inside the subprocess: time ``iters`` updates, count FLOPs, measure matmul throughput."""
+    keep_freed_memory()  # as the commands do (lib/process.py): unless TINYORAAC_MALLOC=default
     import numpy as np
     from autograd.tracer import isbox
 
-    from tinyoraac import loop, nn, oraac
+    from tinyoraac import nn, oraac
+    from tinyoraac.training import loop
 
     S, A, T = 11, 3, 20_000
     rng = np.random.default_rng(0)
@@ -91,6 +96,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer iterations per block")
     ap.add_argument("--sizes", nargs="*", default=list(SIZES), choices=list(SIZES))
     ap.add_argument("--threads", type=int, nargs="*", default=[1, 2], help="BLAS thread counts to time")
+    ap.add_argument("--layers", nargs="*", default=["fused"], choices=["fused", "plain"],
+                    help="the dense layer: the fused primitive (nn.FUSED, default) or plain x @ W + b")
     ap.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -102,14 +109,17 @@ def main() -> None:
           f"{os.environ.get('TINYORAAC_MALLOC') != 'default'} (TINYORAAC_MALLOC=default to compare)")
     print(f"{'size':<62} {'threads':>7} {'ms/iter':>8} {'GFLOP':>6} {'GFLOP/s peak':>12} {'limit ms':>8} {'x limit':>7}")
     for size in args.sizes:
-        for threads in args.threads:
-            env = {**os.environ, **{k: str(threads) for k in BLAS_THREAD_VARS}}
-            out = subprocess.run([sys.executable, __file__, "--worker", size, str(iters)], env=env,
-                                 capture_output=True, text=True, check=True).stdout
-            r = json.loads(out.strip().splitlines()[-1])
-            limit = 1000 * r["gflop"] / r["peak_gflops"]
-            print(f"{SIZES[size]:<62} {threads:>7} {r['ms']:>8.1f} {r['gflop']:>6.2f} {r['peak_gflops']:>12.0f} "
-                  f"{limit:>8.1f} {r['ms'] / limit:>7.1f}")
+        for layer in args.layers:
+            for threads in args.threads:
+                env = {**os.environ, **{k: str(threads) for k in BLAS_THREAD_VARS},
+                       "TINYORAAC_FUSED": "1" if layer == "fused" else "0"}
+                out = subprocess.run([sys.executable, __file__, "--worker", size, str(iters)], env=env,
+                                     capture_output=True, text=True, check=True).stdout
+                r = json.loads(out.strip().splitlines()[-1])
+                limit = 1000 * r["gflop"] / r["peak_gflops"]
+                name = SIZES[size] + ("" if layer == "fused" else " [plain x @ W + b]")
+                print(f"{name:<62} {threads:>7} {r['ms']:>8.1f} {r['gflop']:>6.2f} {r['peak_gflops']:>12.0f} "
+                      f"{limit:>8.1f} {r['ms'] / limit:>7.1f}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

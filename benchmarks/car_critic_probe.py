@@ -2,10 +2,10 @@
 
 RAAC needs its critic to see that a car above v = 1 is fined on every remaining step. This probe takes the
 actor out of the question: it evaluates one fixed policy, *coasting* (a = 0 after the first action), whose exact
-return distribution ``tinyoraac.car_exact`` enumerates, from data that covers the whole state space
+return distribution ``tinyoraac.experiments.car_exact`` enumerates, from data that covers the whole state space
 (20,000 uniform (x, v, a) with x ∈ [0, 2.4], v ∈ [0, 1.6], a ∈ [−1, 1]). The critic is the car's (d = 64,
-``critic.init_critic``), trained with the quantile Huber loss (paper eq. 1–3, κ = 1 reward unit), Adam and a
-Polyak target (μ = 0.05), as in ``tinyoraac.online``. The only thing that changes is the target:
+``critic.init_critic``), trained with the quantile Huber loss (paper eq. 2–4, κ = 1 reward unit), Adam and a
+Polyak target (μ = 0.05), as in ``tinyoraac.training.online``. The only thing that changes is the target:
 
     n = 1    r_t + γ Z'(s_{t+1}, 0; τ')                         (the paper's 1-step TD, RAAC's and D4PG's)
     n        Σ_{k<n} γ^k r_{t+k} + γ^n Z'(s_{t+n}, 0; τ')       (on-policy n-step: the first action, then coasting)
@@ -22,13 +22,14 @@ import argparse
 import os
 import time
 
-from tinyoraac import one_blas_thread
+from tinyoraac.lib import process
 
-one_blas_thread()  # before NumPy is imported; a thread count the user set is kept
+process.start()  # before NumPy is imported; a thread count the user set is kept
 import numpy as np  # noqa: E402
 from autograd import grad  # noqa: E402
 
-from tinyoraac import car_exact, critic, metrics, nn  # noqa: E402
+from tinyoraac import critic, metrics, nn  # noqa: E402
+from tinyoraac.experiments import car_exact  # noqa: E402
 from tinyoraac.envs import car as car_env  # noqa: E402
 
 GAMMA, SCALE, KAPPA, PENALTY, P_FINE = 0.99, 0.01, 0.01, car_env.FINE, car_env.FINE_PROB

@@ -53,22 +53,22 @@ def _module(*names):
     raise ImportError(f"none of {names}")
 
 
-nn = _module("tinyoraac.nn")
-oraac = _module("tinyoraac.oraac")
-wcpg = _module("tinyoraac.baselines.wcpg", "tinyoraac.wcpg")
-bear = _module("tinyoraac.baselines.bear", "tinyoraac.bear")
-checkpoint = _module("tinyoraac.training.checkpoint", "tinyoraac.checkpoint")
-loop = _module("tinyoraac.training.loop", "tinyoraac.loop")
-online = _module("tinyoraac.training.online", "tinyoraac.online")
-population = _module("tinyoraac.training.population", "tinyoraac.population")
-evaluation = _module("tinyoraac.training.evaluate", "tinyoraac.evaluate")
-distortions = _module("tinyoraac.distortions")
-normal = _module("tinyoraac.lib.normal", "tinyoraac.distortions")
-car = _module("tinyoraac.experiments.car", "tinyoraac.car")
-car_exact = _module("tinyoraac.experiments.car_exact", "tinyoraac.car_exact")
-offline = _module("tinyoraac.experiments.offline", "tinyoraac.offline")
-owcpg_study = _module("tinyoraac.experiments.owcpg", "tinyoraac.owcpg")
-car_env = _module("tinyoraac.envs.car")
+PATHS = {  # name: (new path, old path)
+    "nn": ("tinyoraac.nn",), "oraac": ("tinyoraac.oraac",), "distortions": ("tinyoraac.distortions",),
+    "car_env": ("tinyoraac.envs.car",), "wcpg": ("tinyoraac.baselines.wcpg", "tinyoraac.wcpg"),
+    "bear": ("tinyoraac.baselines.bear", "tinyoraac.bear"),
+    "checkpoint": ("tinyoraac.training.checkpoint", "tinyoraac.checkpoint"),
+    "loop": ("tinyoraac.training.loop", "tinyoraac.loop"), "online": ("tinyoraac.training.online", "tinyoraac.online"),
+    "population": ("tinyoraac.training.population", "tinyoraac.population"),
+    "evaluation": ("tinyoraac.training.evaluate", "tinyoraac.evaluate"),
+    "normal": ("tinyoraac.lib.normal", "tinyoraac.distortions"),
+    "car": ("tinyoraac.experiments.car", "tinyoraac.car"),
+    "car_exact": ("tinyoraac.experiments.car_exact", "tinyoraac.car_exact"),
+    "offline": ("tinyoraac.experiments.offline", "tinyoraac.offline"),
+    "owcpg_study": ("tinyoraac.experiments.owcpg", "tinyoraac.owcpg"),
+}
+(nn, oraac, distortions, car_env, wcpg, bear, checkpoint, loop, online, population, evaluation, normal, car, car_exact,
+ offline, owcpg_study) = (_module(*paths) for paths in PATHS.values())
 
 F = np.float32
 S, A, T = 3, 2, 500

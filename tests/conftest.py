@@ -1,8 +1,10 @@
-"""Shared test set-up: one BLAS thread (shared 2-core machines), quiet progress bars, a private cache."""
+"""Shared test set-up, the test process's entry point: one BLAS thread (shared 2-core machines) and glibc keeping
+freed memory, as the commands do (tinyoraac/lib/process.py); quiet progress bars; a private cache."""
 import os
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from tinyoraac.lib import process
+
+process.start()  # before NumPy is imported; a thread count set in the environment is kept
 os.environ.setdefault("TINYORAAC_QUIET", "1")
 
 import pytest  # noqa: E402

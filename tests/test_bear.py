@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from autograd.test_util import check_grads
 
-from tinyoraac import bear, data, nn, offline
+from tinyoraac import data, nn
+from tinyoraac.baselines import bear
+from tinyoraac.experiments import offline
 from tinyoraac.utils import TinyOraacError
 
 from test_losses import assert_float32_throughout  # tests/ is on sys.path (pytest rootdir mode)
@@ -183,8 +185,8 @@ def test_config_errors_and_the_per_task_kernel():
         bear.Config(kernel="rbf")
     with pytest.raises(TinyOraacError, match="q_reduce"):
         bear.Config(q_reduce="max")
-    walker = bear.offline_config(offline.OfflineConfig(dataset="walker2d-medium", algo="bear"))
-    hopper = bear.offline_config(offline.OfflineConfig(dataset="hopper-medium", algo="bear", agent={"n_critics": 3}))
+    walker = offline.OfflineConfig(dataset="walker2d-medium", algo="bear").agent_config()
+    hopper = offline.OfflineConfig(dataset="hopper-medium", algo="bear", agent={"n_critics": 3}).agent_config()
     assert (walker.kernel, walker.mmd_sigma) == ("gaussian", 20.0)
     assert (hopper.kernel, hopper.mmd_sigma) == ("laplacian", 10.0)
     assert hopper.gamma == 0.9 and hopper.n_critics == 3 and hopper.steps == offline.BUDGETS["cpu"]["steps"]  # the CPU budget

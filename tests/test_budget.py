@@ -3,7 +3,8 @@ import json
 
 import pytest
 
-from tinyoraac import budget
+from tinyoraac import budget as budget_cli
+from tinyoraac.experiments import budget
 from tinyoraac.utils import TinyOraacError
 
 
@@ -48,17 +49,18 @@ def test_study_summarises_seeds_by_hand(tmp_path):
 
 def test_cli_writes_the_table_and_a_missing_folder_is_a_clear_error(tmp_path, capsys):
     fake_run(tmp_path / "walker2d-medium" / "O-RAAC_0.1" / "seed0", 0, [1.0, 2.0], selected_cvar=2.0)
-    budget.main(["--out", str(tmp_path), "--budgets", "100", "200"])
+    budget_cli.main(["--out", str(tmp_path), "--budgets", "100", "200"])
     assert "walker2d-medium" in (tmp_path / "budget.md").read_text()
     assert json.loads((tmp_path / "budget.json").read_text())["budgets"] == [100, 200]
     with pytest.raises(SystemExit) as e:
-        budget.main(["--out", str(tmp_path / "nothing")])
+        budget_cli.main(["--out", str(tmp_path / "nothing")])
     assert e.value.code == 2 and "run `python -m tinyoraac.table" in capsys.readouterr().err
 
 
 def test_the_premise_a_runs_first_steps_do_not_depend_on_its_budget(tmp_path):
     """The study replays a long run's evaluations as those of a shorter one; here the two are compared."""
-    from tinyoraac import data, offline
+    from tinyoraac import data
+    from tinyoraac.experiments import offline
     ds = data.make("hopper-medium", size=3_000, seed=0, verbose=False)
     kw = dict(dataset="hopper-medium", eval_every=20, eval_episodes=2, final_episodes=2,
               agent=dict(batch_size=32, vae_hidden=(16, 16), critic_width=16, actor_hidden=(16, 16)))

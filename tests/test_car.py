@@ -5,7 +5,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tinyoraac import car, evaluate
+from tinyoraac import car as car_cli
+from tinyoraac.experiments import car
+from tinyoraac.training import evaluate
 from tinyoraac.envs import car as car_env
 
 
@@ -112,7 +114,7 @@ def test_batched_rollouts_equal_one_by_one_and_record_trajectories():
 
 # ------------------------------------------------------------------------------------------ the CLI
 def test_cli_quick_writes_results_json_and_figures(tmp_path, capsys):
-    assert car.main(["--quick", "--workers", "1", "--out", str(tmp_path)]) == 0
+    assert car_cli.main(["--quick", "--workers", "1", "--out", str(tmp_path)]) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     assert set(res["algorithms"]) == {"RAAC", "D4PG", "WCPG"}
     for entry in res["algorithms"].values():
@@ -133,7 +135,7 @@ def test_trace_of_full_throttle_by_hand():
 
 
 def test_cli_trace_records_the_policy_during_training(tmp_path):
-    assert car.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path),
+    assert car_cli.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path),
                      "--trace-every", "100"]) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     tr = res["traces"]
@@ -147,7 +149,7 @@ def test_cli_trace_records_the_policy_during_training(tmp_path):
     assert rows[-1]["total_steps"] == res["algorithms"]["D4PG"]["per_seed"][0]["total_steps"]
     assert (tmp_path / "policy_trace.png").stat().st_size > 10_000
     # tracing draws nothing from the run's generator: the same run untraced ends with the same numbers
-    assert car.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path / "plain")]) == 0
+    assert car_cli.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path / "plain")]) == 0
     plain = json.loads((tmp_path / "plain" / "results.json").read_text())
     assert plain["algorithms"]["D4PG"]["per_seed"][0] == {**res["algorithms"]["D4PG"]["per_seed"][0],
                                                           "train_seconds": plain["algorithms"]["D4PG"]
@@ -156,13 +158,13 @@ def test_cli_trace_records_the_policy_during_training(tmp_path):
 
 def test_cli_rejects_unknown_algorithm_with_the_valid_ones(capsys):
     with pytest.raises(SystemExit):
-        car.main(["--algos", "ddpg", "--quick"])
+        car_cli.main(["--algos", "ddpg", "--quick"])
     err = capsys.readouterr().err
     assert "ddpg" in err and "raac" in err and "wcpg" in err
 
 
 def test_cli_set_overrides_reach_every_run(tmp_path):
-    assert car.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path),
+    assert car_cli.main(["--quick", "--algos", "d4pg", "--workers", "1", "--out", str(tmp_path),
                      "--set", "mu=0.05", "--set", "actor_hidden=[16, 16]"]) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["config"]["online"] == {"mu": 0.05, "actor_hidden": [16, 16]}
@@ -175,7 +177,7 @@ def test_cli_set_overrides_reach_every_run(tmp_path):
                                          ("mu", ["KEY=VALUE"])])
 def test_cli_set_rejects_bad_overrides_by_name(item, words, capsys):
     with pytest.raises(SystemExit):
-        car.main(["--quick", "--set", item])
+        car_cli.main(["--quick", "--set", item])
     err = capsys.readouterr().err
     assert all(w in err for w in words), err
 
@@ -184,7 +186,7 @@ def test_critic_probe_targets_match_the_exact_returns():
     """benchmarks/car_critic_probe.py: its n-step targets are the car's; with n = 400 they are the full return."""
     import importlib.util
     from pathlib import Path
-    from tinyoraac import car_exact
+    from tinyoraac.experiments import car_exact
     path = Path(__file__).parents[1] / "benchmarks" / "car_critic_probe.py"
     spec = importlib.util.spec_from_file_location("car_critic_probe", path)
     probe = importlib.util.module_from_spec(spec)

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from tinyoraac import car_exact as ce
+from tinyoraac import car_exact as car_exact_cli
+from tinyoraac.experiments import car_exact as ce
 from tinyoraac.envs import car as car_env
 from tinyoraac.utils import TinyOraacError
 
@@ -98,7 +99,7 @@ def test_the_saturating_policy_is_a_fixed_point_for_the_mean_too():
 
 
 def test_cli_prints_both_objectives_and_the_families(capsys):
-    ce.main([])
+    car_exact_cli.main([])
     out = capsys.readouterr().out
     assert out.count("0 of 30 states improve") == 2            # saturating policy: CVaR and mean
     assert out.count("2 of 23 states improve") == 2            # full throttle: CVaR and mean

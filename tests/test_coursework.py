@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tinyoraac import coursework, distortions, table
+from tinyoraac import coursework, distortions
+from tinyoraac.experiments import table
 from tinyoraac.coursework import bandit, design, grader, solution
 
 from conftest import full_size
@@ -295,7 +296,7 @@ def test_table_cli_accepts_a_distortion(tmp_path):
     out = subprocess.run([sys.executable, "-m", "tinyoraac.table", "--help"], capture_output=True, text=True,
                          env=ENV, timeout=60)
     assert "--distortion" in out.stdout
-    from tinyoraac import table
+    from tinyoraac.experiments import table
     path = write(tmp_path, "mine.py", "def beta(u, alpha=0.3):\n    return alpha * np.asarray(u)\n")
     rows = table.distortion_rows([f"{path}:beta"])
     jobs = table.make_jobs(["hopper-medium"], rows, 1, tmp_path / "sweep")

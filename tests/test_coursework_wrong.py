@@ -148,7 +148,7 @@ CORRECT = [
     ("cvar", "cvar.py", "def cvar(u, alpha=0.1):\n    return np.array(u, dtype=float) * alpha\n"),
     ("wang_cpw", "wang_cpw.py", WANG_CPW),
     ("wang_cpw", "wang_cpw.py", """
-from tinyoraac.distortions import normal_cdf, normal_ppf
+from tinyoraac.lib.normal import normal_cdf, normal_ppf
 
 def wang(u, eta=-0.75):
     u = np.asarray(u, dtype=np.float64)

@@ -32,7 +32,7 @@ def test_td_error_sign_convention_and_shape():
     delta = C.td_errors(target, z)
     assert delta.shape == (B, N, NP)
     for b, i, j in itertools.product(range(B), range(N), range(NP)):
-        assert delta[b, i, j] == target[b, j] - z[b, i]  # δ = target − prediction (eq. 1)
+        assert delta[b, i, j] == target[b, j] - z[b, i]  # δ = target − prediction (eq. 2)
 
 
 def test_the_indicator_is_a_constant_in_the_gradient():
@@ -76,7 +76,7 @@ def test_critic_loss_reduction_matches_an_explicit_loop():
         dlt = float(target[b, j] - z[b, i])
         hub = dlt ** 2 / (2 * kappa) if abs(dlt) <= kappa else abs(dlt) - kappa / 2
         total += abs(float(tau[b, i]) - (dlt < 0)) * hub
-    expected = total / (B * N * NP)  # E_batch[(1/(N·N')) Σ_i Σ_j L_κ] (eq. 3)
+    expected = total / (B * N * NP)  # E_batch[(1/(N·N')) Σ_i Σ_j L_κ] (eq. 4)
     assert float(C.critic_loss(params, s, a, tau, target, kappa)) == pytest.approx(expected, rel=1e-5)
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tinyoraac import distortions as D
+from tinyoraac.lib import normal as N
 
 U = np.linspace(0.0, 1.0, 101)
 PHI = NormalDist()
@@ -39,10 +40,10 @@ def test_power_closed_form_both_signs():
 
 def test_normal_helpers_against_the_standard_library():
     p = np.array([1e-10, 1e-4, 0.02, 0.3, 0.5, 0.77, 0.999, 1 - 1e-9])
-    np.testing.assert_allclose(D.normal_ppf(p), [PHI.inv_cdf(x) for x in p], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(N.normal_ppf(p), [PHI.inv_cdf(x) for x in p], rtol=1e-9, atol=1e-9)
     x = np.array([-6.0, -1.3, 0.0, 0.4, 2.5])
-    np.testing.assert_allclose(D.normal_cdf(x), [PHI.cdf(v) for v in x], atol=1e-12)
-    np.testing.assert_allclose(D.normal_pdf(x), [PHI.pdf(v) for v in x], atol=1e-12)
+    np.testing.assert_allclose(N.normal_cdf(x), [PHI.cdf(v) for v in x], atol=1e-12)
+    np.testing.assert_allclose(N.normal_pdf(x), [PHI.pdf(v) for v in x], atol=1e-12)
 
 
 @pytest.mark.parametrize("alpha", [0.05, 0.1, 0.25, 1.0])
@@ -50,7 +51,7 @@ def test_cvar_of_the_normal_through_the_actors_sampling(alpha):
     """E_u[F⁻¹(β(u))] with β = cvar(α) is CVaR_α; for N(0,1) it is −φ(Φ⁻¹(α))/α (0 for α = 1)."""
     rng = np.random.default_rng(0)
     tau = D.sample_tau(D.get(f"cvar:{alpha}"), rng, (200_000,)).astype(np.float64)
-    estimate = np.mean(D.normal_ppf(np.clip(tau, 1e-12, 1 - 1e-12)))
+    estimate = np.mean(N.normal_ppf(np.clip(tau, 1e-12, 1 - 1e-12)))
     exact = -PHI.pdf(PHI.inv_cdf(alpha)) / alpha if alpha < 1 else 0.0
     assert abs(estimate - exact) < 0.02, (estimate, exact)
 
@@ -146,3 +147,26 @@ def test_a_distortion_that_modifies_its_input_is_rejected():
 def test_cpw_with_a_too_small_eta_is_caught_as_non_monotone():
     with pytest.raises(D.DistortionError, match="decreasing"):
         D.get("cpw:0.2")
+
+
+def test_a_distortion_file_is_executed_once_however_many_configs_pass_it_on(tmp_path):
+    """A spec is parsed where a config first receives it; the configs built from that one (an agent's from a run's,
+    the sweep's jobs from a row) receive the parsed distortion, so ``file.py`` runs once."""
+    from tinyoraac.experiments import car, offline, table
+    ran = tmp_path / "ran.txt"
+    path = tmp_path / "my_risk.py"
+    path.write_text(f"open({str(ran)!r}, 'a').write('x')\n\ndef beta(u, alpha=0.2):\n    return alpha * u\n")
+    spec = f"{path}:beta:alpha=0.3"
+    cfg = offline.OfflineConfig(algo="oraac", distortion=spec)
+    agent_cfg = cfg.agent_config()
+    assert ran.read_text() == "x" and agent_cfg.distortion is cfg.distortion
+    assert cfg.resolved()["distortion"] == agent_cfg.to_dict()["distortion"] == spec
+    run = car.CarConfig(distortion=spec).run_config("raac", 0)
+    assert run.agent_config().distortion is run.distortion and ran.read_text() == "xx"   # a second spec string
+    (name,) = table.distortion_rows([spec])
+    try:
+        jobs = table.make_jobs(["hopper-medium", "walker2d-medium"], [name], 3, tmp_path / "sweep")
+        assert len(jobs) == 6 and ran.read_text() == "xxx"                                  # once for the row
+        assert {job[1].resolved()["distortion"] for job in jobs} == {spec}
+    finally:
+        del table.ROWS[name]

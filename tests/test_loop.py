@@ -6,7 +6,8 @@ crashes and is resumed from its checkpoint ends with the uninterrupted run's par
 import numpy as np
 import pytest
 
-from tinyoraac import bear, nn, oraac, owcpg, wcpg
+from tinyoraac import nn, oraac
+from tinyoraac.baselines import bear, wcpg
 from tinyoraac.utils import DivergenceError
 
 F = np.float32
@@ -15,7 +16,7 @@ LOOP = dict(steps=20, eval_every=5, log_every=5)
 AGENTS = {  # name -> (train function, tiny config factory)
     "oraac": (oraac.train, lambda **kw: oraac.Config(critic_width=8, actor_hidden=(8,), vae_hidden=(8,),
                                                      batch_size=16, **LOOP, **kw)),
-    "o-wcpg": (owcpg.train, lambda **kw: wcpg.Config.preset("cpu", "o-wcpg", critic_width=8, actor_hidden=(8,),
+    "o-wcpg": (wcpg.train, lambda **kw: wcpg.Config.preset("cpu", "o-wcpg", critic_width=8, actor_hidden=(8,),
                                                              vae_hidden=(8,), batch_size=16, **LOOP, **kw)),
     "bear": (bear.train, lambda **kw: bear.Config(critic_hidden=(8,), actor_hidden=(8,), vae_hidden=(8,),
                                                   batch_size=16, warmstart_steps=5, **LOOP, **kw)),

@@ -1,16 +1,23 @@
-"""The toolkit: the dense-layer primitive's gradient, Adam by hand, Polyak, files."""
+"""The toolkit: the dense layer, plain and fused (the switch nn.FUSED), Adam by hand, Polyak, files."""
 import numpy as np
 import pytest
-from autograd import grad
+from autograd import grad, value_and_grad
 from autograd.test_util import check_grads
 
 from tinyoraac import nn
 from tinyoraac.utils import TinyOraacError
 
 
+@pytest.fixture(params=[True, False], ids=["fused", "plain"])
+def fused(request, monkeypatch):
+    """Each test below runs with the fused layer (lib/fused.py, the default) and with the plain x @ W + b."""
+    monkeypatch.setattr(nn, "FUSED", request.param)
+    return request.param
+
+
 @pytest.mark.parametrize("activate", [False, True])
 @pytest.mark.parametrize("shape", [(5, 3), (4, 6, 3)])
-def test_linear_gradient_matches_finite_differences(activate, shape):
+def test_linear_gradient_matches_finite_differences(activate, shape, fused):
     """With respect to x and to the layer, whose gradient is a dict {W, b}."""
     rng = np.random.default_rng(0)
     x = rng.normal(size=shape)  # float64 so finite differences are accurate
@@ -22,11 +29,34 @@ def test_linear_gradient_matches_finite_differences(activate, shape):
     assert set(g) == {"W", "b"} and g["W"].shape == (3, 7) and g["b"].shape == (7,)
 
 
-def test_linear_equals_plain_numpy():
+def test_linear_equals_plain_numpy(fused):
     rng = np.random.default_rng(1)
     x, W, b = rng.normal(size=(4, 3)), rng.normal(size=(3, 2)), rng.normal(size=2)
     np.testing.assert_allclose(nn.linear({"W": W, "b": b}, x, True), np.maximum(x @ W + b, 0))
     np.testing.assert_allclose(nn.linear({"W": W, "b": b}, x, False), x @ W + b)
+
+
+def test_the_fused_layer_is_the_plain_one_forward_and_backward():
+    """The switch nn.FUSED changes only float32 rounding: on a whole critic loss (B, N, d embeddings, the scalar
+    head) values and gradients agree to 1e-5 relative, and both stay float32."""
+    from tinyoraac import critic
+    rng = np.random.default_rng(0)
+    params = critic.init_critic(rng, 3, 2, d=16)
+    s, a = rng.normal(size=(8, 3)).astype(np.float32), rng.uniform(-1, 1, (8, 2)).astype(np.float32)
+    tau, target = rng.uniform(size=(8, 5)).astype(np.float32), rng.normal(size=(8, 7)).astype(np.float32)
+    results = {}
+    for on in (True, False):
+        nn.FUSED = on
+        try:
+            loss, g = value_and_grad(critic.critic_loss)(params, s, a, tau, target, 1.0)
+        finally:
+            nn.FUSED = True
+        results[on] = (loss, dict(nn.tree_leaves(g)))
+        assert loss.dtype == np.float32 and all(x.dtype == np.float32 for x in results[on][1].values())
+    (l1, g1), (l0, g0) = results[True], results[False]
+    np.testing.assert_allclose(l1, l0, rtol=1e-5)
+    for path in g1:
+        np.testing.assert_allclose(g1[path], g0[path], rtol=1e-4, atol=1e-6, err_msg=path)
 
 
 def test_relu_gradient_is_the_indicator():

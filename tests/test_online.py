@@ -2,7 +2,9 @@
 import numpy as np
 import pytest
 
-from tinyoraac import distortions, nn, online, oraac, wcpg
+from tinyoraac import distortions, nn, oraac
+from tinyoraac.baselines import wcpg
+from tinyoraac.training import online
 from tinyoraac.envs import car as car_env
 from tinyoraac.utils import TinyOraacError
 
@@ -244,7 +246,8 @@ def test_small_kappa_learns_the_binomial_tail_that_kappa_1_flattens():
 def _final(algo, seed):
     """One run of the default car recipe (``car.CarConfig``, 16,000 steps, 30,000 updates), its greedy policy
     evaluated."""
-    from tinyoraac import car, evaluate
+    from tinyoraac.experiments import car
+    from tinyoraac.training import evaluate
     hist = online.train(car.CarConfig().run_config(algo, seed), car_env.make, car.S_MEAN, car.S_STD,
                         progress=False, prefix=car.drive_to_random_speed)
     return evaluate.summary(evaluate.evaluate(car_env.make, online.act_fn(hist), 50, seed=99))
@@ -257,7 +260,7 @@ def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it(t
     risky, 24 time points, as in the paper), and over the seeds RAAC has the higher CVaR_0.1 and D4PG the higher
     mean. Which seeds RAAC keeps safe depends on the machine's floating-point kernels (docs/car.md: 3 of 3 on
     one machine, 2 of 3 on another), so the check is on the majority, not on one seed."""
-    from tinyoraac import car
+    from tinyoraac.experiments import car
     res = car.run(car.CarConfig(algos=("raac", "d4pg"), eval_episodes=50, workers=2, checkpoint_every=0,
                                 out=str(tmp_path)), progress=False)["algorithms"]
     raac, d4pg = res["RAAC"], res["D4PG"]

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from tinyoraac import nn, oraac
-from tinyoraac.distortions import normal_ppf
+from tinyoraac.lib.normal import normal_ppf
 from tinyoraac.utils import TinyOraacError
 
 TINY = dict(critic_width=16, actor_hidden=(16,), vae_hidden=(16,), batch_size=32, log_every=5)
@@ -91,7 +91,7 @@ def test_each_variant_trains_only_its_networks(algo, networks):
 def test_actor_every_k_steps_the_actor_and_its_target_on_every_kth_update_only(module):
     """TD3's delayed policy updates: with actor_every = 3 the critic changes on every update, the actor and its
     target on updates 3 and 6 only; with actor_every = 1 on every update."""
-    from tinyoraac import wcpg
+    from tinyoraac.baselines import wcpg
     mod = {"oraac": oraac, "wcpg": wcpg}[module]
     data = risky_bandit(T=300)
     rng = np.random.default_rng(0)

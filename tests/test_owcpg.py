@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 from autograd.test_util import check_grads
 
-from tinyoraac import actor, data, nn, offline, owcpg, wcpg
-from tinyoraac.distortions import normal_cdf, normal_ppf
+from tinyoraac import actor, data, nn
+from tinyoraac.baselines import wcpg
+from tinyoraac import owcpg as owcpg_cli
+from tinyoraac.experiments import offline, owcpg
+from tinyoraac.lib.normal import normal_cdf, normal_ppf
 from tinyoraac.metrics import cvar
 
 from test_losses import assert_float32_throughout  # tests/ is on sys.path (pytest rootdir mode)
@@ -62,7 +65,7 @@ def _cfg(**kw):
 
 
 def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
-    params = owcpg.train(_cfg(), tiny, progress=False)["state"].params
+    params = wcpg.train(_cfg(), tiny, progress=False)["state"].params
     assert params["vae"] and params["critic"].keys() == {"q", "m"}
 
 
@@ -70,8 +73,7 @@ def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
 
 
 def test_offline_config_is_o_wcpg_with_the_runs_budget():
-    cfg = owcpg.offline_config(offline.OfflineConfig(dataset="halfcheetah-medium", algo="o-wcpg",
-                                                     agent={"alpha": 0.25}))
+    cfg = offline.OfflineConfig(dataset="halfcheetah-medium", algo="o-wcpg", agent={"alpha": 0.25}).agent_config()
     assert isinstance(cfg, wcpg.Config) and cfg.use_vae and cfg.alpha == 0.25
     assert cfg.lam == 0.5 and cfg.gamma == 0.9 and cfg.steps == offline.BUDGETS["cpu"]["steps"]  # the paper's λ, the CPU budget
     assert offline.label(offline.OfflineConfig(algo="o-wcpg")) == "O-WCPG"
@@ -107,18 +109,18 @@ def test_short_offline_run_beats_a_uniform_random_policy(tmp_path, capsys):
     res = offline.run(cfg, tmp_path, dataset=ds)
     # the saved run loads back: the final policy gives the same numbers on the same episodes
     final = owcpg.load_run(tmp_path, "final")
-    again = offline.evaluate_policy("hopper-medium", lambda s: owcpg.act(final, s), 30, offline.FINAL_SEED)
+    again = offline.evaluate_policy("hopper-medium", lambda s: wcpg.act(final, s), 30, offline.FINAL_SEED)
     assert again["cvar_0.1"] == res["final"]["cvar_0.1"] and again["mean"] == res["final"]["mean"]
     d = owcpg.return_distribution(owcpg.load_run(tmp_path), "hopper-medium", episodes=8)
     assert np.all(d["sigma"] > 0) and np.isfinite(d["gaussian"]["cvar_0.1"]) and 0 < d["ks"] <= 1
     # the CLI prints the same comparison and writes the figure and its numbers
-    assert owcpg.main([str(tmp_path), "--episodes", "8"]) == 0
+    assert owcpg_cli.main([str(tmp_path), "--episodes", "8"]) == 0
     saved = json.loads((tmp_path / "return_distribution.json").read_text())
     assert saved["ks"] == pytest.approx(d["ks"]) and len(saved["returns"]) == 8
     assert (tmp_path / "return_distribution.png").stat().st_size > 10_000
     # several runs end with the per-dataset summary (the same run twice: its error is the median of two equals)
     capsys.readouterr()
-    assert owcpg.main([str(tmp_path), str(tmp_path), "--episodes", "8"]) == 0
+    assert owcpg_cli.main([str(tmp_path), str(tmp_path), "--episodes", "8"]) == 0
     err = saved["gaussian"]["cvar_0.1"] - saved["empirical"]["cvar_0.1"]
     assert f"| hopper-medium | 2 | {err:+.1f} (size {abs(err):.1f}) |" in capsys.readouterr().out
     rng = np.random.default_rng(0)
@@ -133,11 +135,11 @@ def test_short_offline_run_beats_a_uniform_random_policy(tmp_path, capsys):
 def test_cli_names_a_folder_that_is_not_an_owcpg_run(tmp_path, capsys):
     (tmp_path / "run.json").write_text(json.dumps({"algo": "oraac", "dataset": "hopper-medium"}))
     with pytest.raises(SystemExit):
-        owcpg.main([str(tmp_path)])
+        owcpg_cli.main([str(tmp_path)])
     assert "not a finished O-WCPG run" in capsys.readouterr().err
 
 
 def test_cli_out_names_one_png_so_it_takes_one_run(tmp_path, capsys):
     with pytest.raises(SystemExit):
-        owcpg.main([str(tmp_path), str(tmp_path), "--out", str(tmp_path / "x.png")])
+        owcpg_cli.main([str(tmp_path), str(tmp_path), "--out", str(tmp_path / "x.png")])
     assert "give one RUN_DIR" in capsys.readouterr().err

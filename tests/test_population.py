@@ -5,7 +5,9 @@ import signal
 import numpy as np
 import pytest
 
-from tinyoraac import car, checkpoint, nn, online, oraac, population
+from tinyoraac import nn, oraac
+from tinyoraac.experiments import car
+from tinyoraac.training import checkpoint, online, population
 from tinyoraac.envs import car as car_env
 from tinyoraac.utils import TinyOraacError, TrainingInterrupted
 
@@ -102,17 +104,17 @@ def test_ctrl_c_stops_all_runs_at_one_step_and_they_resume_exactly(tmp_path, mon
     cfgs = _configs("raac")
     full = _train_population(cfgs)
     dirs = [tmp_path / f"seed{c.seed}" for c in cfgs]
-    real_save, saves = online._save, []
+    real_save, saves = checkpoint.save_online, []
 
     def save_then_ctrl_c(*args):
         real_save(*args)
         saves.append(1)
         if len(saves) == 3:                   # Ctrl-C in the middle of the second round of checkpoints
             os.kill(os.getpid(), signal.SIGINT)
-    monkeypatch.setattr(online, "_save", save_then_ctrl_c)
+    monkeypatch.setattr(checkpoint, "save_online", save_then_ctrl_c)
     with pytest.raises(TrainingInterrupted, match="interrupted at step"):
         _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=500)
-    monkeypatch.setattr(online, "_save", real_save)
+    monkeypatch.setattr(checkpoint, "save_online", real_save)
     steps = [checkpoint.load_raw(d)[1]["step"] for d in dirs]
     assert steps[0] == steps[1] and 0 < steps[0] < 600                        # both saved at the same update
     resumed = _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=500, resume=True)

@@ -3,8 +3,8 @@ import autograd
 import numpy as np
 import pytest
 
-from tinyoraac import wcpg
-from tinyoraac.distortions import normal_ppf
+from tinyoraac.baselines import wcpg
+from tinyoraac.lib.normal import normal_ppf
 from tinyoraac.metrics import cvar
 from tinyoraac.utils import TinyOraacError
 

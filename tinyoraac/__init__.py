@@ -1,19 +1,26 @@
 """tinyoraac: O-RAAC (Urpí, Curi & Krause, ICLR 2021) in NumPy and autograd, for teaching.
 
-Learning code: distortions, nn, critic, vae, actor, oraac, wcpg. Environments live in ``tinyoraac.envs``;
-commands are ``python -m tinyoraac.car``, ``tinyoraac.data``, ``tinyoraac.offline``, ``tinyoraac.table``.
+Read the paper's components first, at the top of the package: ``distortions`` (the risk distortion β, eq. 6-7),
+``critic`` (the IQN critic and its loss, eq. 2-4), ``vae`` (the behaviour policy, eq. 9-10), ``actor`` (the
+perturbation actor, eq. 8) and ``oraac`` (Algorithm 1: the O-RAAC update). They use ``nn`` (MLPs, Adam, Polyak),
+``metrics`` (CVaR) and ``agent`` (what every agent implements). Then: ``baselines/`` (WCPG, O-WCPG, BEAR),
+``training/`` (the offline and online loops, populations, checkpoints, rollouts), ``experiments/`` (Tables 1 and
+2), ``plots/``, ``envs/`` and ``coursework/``. The commands are the files ``car``, ``car_exact``, ``offline``,
+``table``, ``budget`` and ``owcpg`` here (``python -m tinyoraac.car``), and ``data``, ``behavior``, ``coursework``.
+docs/architecture.md draws the layers.
 """
+import importlib
+
 __version__ = "0.1.0"
 
-BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+# Modules that moved in the layout above, under their old names (``from tinyoraac import wcpg``): notebooks and
+# older code import them so. New code imports the new path.
+MOVED = {"wcpg": "baselines.wcpg", "bear": "baselines.bear", "loop": "training.loop",
+         "checkpoint": "training.checkpoint", "online": "training.online", "replay": "training.replay",
+         "population": "training.population", "evaluate": "training.evaluate", "plots_offline": "plots.offline"}
 
 
-def one_blas_thread(force: bool = False) -> None:
-    """One BLAS thread for this process and the processes it spawns: a thread count the user set is kept unless
-    ``force``. BLAS reads these variables when NumPy is imported, so call it before that (the CLIs do, first)."""
-    import os
-    for var in BLAS_THREAD_VARS:
-        if force:
-            os.environ[var] = "1"
-        else:
-            os.environ.setdefault(var, "1")
+def __getattr__(name: str):
+    if name in MOVED:
+        return importlib.import_module(f".{MOVED[name]}", __name__)
+    raise AttributeError(f"module 'tinyoraac' has no attribute {name!r}")

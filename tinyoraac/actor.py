@@ -1,6 +1,6 @@
 """The actors: O-RAAC's perturbation model and RAAC's plain deterministic policy.
 
-O-RAAC (paper eq. 6 and Appendix "Actor architecture"):
+O-RAAC (paper eq. 8 and Appendix "Actor architecture"):
 
     π_θ(s) = b + λ ξ_θ(s, b),   b ~ VAE(s)
 
@@ -17,6 +17,7 @@ import autograd.numpy as anp
 import numpy as np
 
 from .nn import F32, init_mlp, mlp
+from .vae import behaviour
 
 
 def init_actor(rng: np.random.Generator, S: int, A: int, hidden=(400, 300, 300), perturbation: bool = True):
@@ -40,3 +41,10 @@ def raac(params, s, low, high):
 def policy(params, s, b, lam: float, low, high):
     """The actor's action: the perturbation model if ``b`` is given, RAAC's actor if ``b`` is None."""
     return raac(params, s, low, high) if b is None else perturb(params, s, b, lam, low, high)
+
+
+def act(actor_params, vae_params, s, lam: float, low, high, rng: np.random.Generator | None = None):
+    """The action of acting on normalised states s (n, S): π(s) with b the VAE's most typical action (b ~ VAE(s)
+    given ``rng``), or RAAC's actor when ``vae_params`` is empty (no VAE)."""
+    b = behaviour(vae_params, s, low, high, rng) if vae_params else None
+    return policy(actor_params, s, b, lam, low, high)

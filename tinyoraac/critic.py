@@ -17,16 +17,13 @@ levels, never tiled to B·N rows as in the authors' code. That alone halves the 
 arrays get new axes with ``expand_dims`` / ``squeeze`` rather than by indexing (``u1[:, None]``): the gradient
 of an index scatters into a fresh array of zeros with ``np.add.at``, that of ``expand_dims`` is a reshape
 (same numbers, an actor update 20% faster on the car).
-
-Every function also takes a *population* (``tinyoraac.population``): parameters stacked on a first axis P and
-inputs (P, B, ...); shapes below are one agent's, and axes are counted from the end so that both work.
 """
 from __future__ import annotations
 
 import autograd.numpy as anp
 import numpy as np
 
-from .nn import F32, agent_mean, init_linear, init_mlp, linear, mlp
+from .nn import F32, init_linear, init_mlp, linear, mean, mlp
 
 N_COS = 16  # number of cosine basis functions of ψ_τ (Appendix, following Dabney et al. 2018)
 
@@ -54,7 +51,7 @@ def embed_sa(params: dict, s, a):
 
 def quantiles_from_embedding(params: dict, u1, tau):
     """Z for a precomputed u₁ (B, n) at levels tau (B, N) -> (B, N)."""
-    n_cos = params["psi_tau"]["W"].shape[-2]
+    n_cos = params["psi_tau"]["W"].shape[-2]                           # W (n_cos, n)
     u2 = linear(params["psi_tau"], cosine_features(tau, n_cos), True)  # (B, N, n)
     h = anp.expand_dims(u1, -2) * u2                                   # (B, 1, n) * (B, N, n) -> (B, N, n)
     return anp.squeeze(mlp(params["f"], h), -1)                        # (B, N, 1) -> (B, N)
@@ -66,15 +63,15 @@ def critic(params: dict, s, a, tau):
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# The loss (paper eq. 1-3)
+# The loss (paper eq. 2-4)
 # ---------------------------------------------------------------------------------------------------------------
 def td_errors(target, z):
-    """δ_{τ_i, τ'_j} = [r + γ Z'(s', a'; τ'_j)] − Z(s, a; τ_i) (eq. 1): target (B, N'), z (B, N) -> (B, N, N')."""
+    """δ_{τ_i, τ'_j} = [r + γ Z'(s', a'; τ'_j)] − Z(s, a; τ_i) (eq. 2): target (B, N'), z (B, N) -> (B, N, N')."""
     return target[..., None, :] - anp.expand_dims(z, -1)  # (B, 1, N') − (B, N, 1) -> (B, N, N')
 
 
 def quantile_huber(delta, tau, kappa: float = 1.0):
-    """L_κ(δ; τ) = |τ − 1{δ<0}| · H_κ(δ) (eq. 2), elementwise: delta (B, N, N'), tau (B, N) -> (B, N, N').
+    """L_κ(δ; τ) = |τ − 1{δ<0}| · H_κ(δ) (eq. 3), elementwise: delta (B, N, N'), tau (B, N) -> (B, N, N').
 
     H_κ(δ) = δ²/(2κ) if |δ| ≤ κ, |δ| − κ/2 otherwise. The indicator 1{δ<0} is a constant: a comparison
     has no gradient, so only the Huber factor is differentiated (as in Dabney et al. 2018). Branches are
@@ -88,11 +85,11 @@ def quantile_huber(delta, tau, kappa: float = 1.0):
 
 
 def critic_loss(params: dict, s, a, tau, target, kappa: float = 1.0):
-    """L_critic(w) (eq. 3): mean over the batch of (1/(N·N')) Σ_i Σ_j L_κ(δ_ij; τ_i).
+    """L_critic(w) (eq. 4): mean over the batch of (1/(N·N')) Σ_i Σ_j L_κ(δ_ij; τ_i).
 
     ``target`` (B, N') is r + γ(1 − d) Z_{w'}(s', a'; τ') computed *outside* this function by the caller:
     being a constant here is the stop-gradient through the target network.
     """
     delta = td_errors(target, critic(params, s, a, tau))              # (B, N, N')
     per_pair = quantile_huber(delta, tau, kappa)                      # (B, N, N')
-    return agent_mean(per_pair, 3)                                    # mean over b, i, j (eq. 3)
+    return mean(per_pair)                                             # mean over b, i, j (eq. 4)

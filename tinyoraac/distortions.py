@@ -9,12 +9,12 @@ A distortion is a function ``beta(u) -> tau``:
 * **order**   it is **non-decreasing** in u (a larger u never gives a smaller τ); it must be finite and
   must not modify its input. Only NumPy: no autograd is needed, because the actor never differentiates β.
 
-What the actor does with it (paper eq. 3-4, Section 3.2): it draws K levels u_k ~ U(0, 1), maps them to
+What the actor does with it (paper eq. 5-6, Section 3.2): it draws K levels u_k ~ U(0, 1), maps them to
 τ_k = β(u_k) and maximises  D[Z(s, π(s))] ≈ (1/K) Σ_k Z(s, π(s); τ_k),  the mean of the critic's quantile
 function at the distorted levels. So β says *which part of the return distribution the agent cares about*:
 β(u) = u weighs all outcomes equally (the mean); β(u) = 0.1·u only looks at the worst 10% (CVaR_0.1, by
-Acerbi's formula, eq. 5: CVaR_α(Z) = (1/α) ∫_0^α F_Z⁻¹(τ) dτ = E_u[F_Z⁻¹(α·u)]). This convention is that of
-Dabney et al. 2018 (IQN, Section 3.1): β is the inverse CDF of the sampling distribution P_D of eq. 4.
+Acerbi's formula, eq. 7: CVaR_α(Z) = (1/α) ∫_0^α F_Z⁻¹(τ) dτ = E_u[F_Z⁻¹(α·u)]). This convention is that of
+Dabney et al. 2018 (IQN, Section 3.1): β is the inverse CDF of the sampling distribution P_D of eq. 6.
 
 A parameter is expressed as a keyword argument with a default, ``def my_beta(u, alpha=0.1)``; a spec
 string sets it: ``"my_risk.py:my_beta:alpha=0.25"``.
@@ -25,26 +25,18 @@ Everywhere a distortion is accepted (Python, ``--distortion`` on every command) 
   * your function in a file or module: ``"my_risk.py:my_beta"``, ``"package.module:my_beta"``;
   * a Python callable ``beta(u)``; or a name you added with ``register("mine", factory)``.
 Whatever you pass is first checked by :func:`check`, which raises a :class:`DistortionError` that says what
-is wrong (NaN, wrong shape, outside [0, 1], decreasing, raised) before any training starts.
+is wrong (NaN, wrong shape, outside [0, 1], decreasing, raised) before any training starts. The spec strings are
+parsed in ``tinyoraac/lib/specs.py``, the normal distribution of Wang's transform is ``tinyoraac/lib/normal.py``.
 """
 from __future__ import annotations
 
-import functools
-import importlib
-import importlib.util
-import math
-import os
-import sys
 from typing import Callable
 
 import numpy as np
 
-from .utils import TinyOraacError, uniform
-
-
-class DistortionError(TinyOraacError):
-    """A distortion breaks the contract above, or its spec cannot be resolved."""
-
+from .lib.normal import normal_cdf, normal_ppf  # Wang's transform (and the wang_cpw assignment imports them here)
+from .lib.specs import DistortionError, resolve
+from .utils import uniform
 
 # ---------------------------------------------------------------------------------------------------------------
 # The built-in distortions. Each factory takes the distortion's parameters and returns beta(u).
@@ -57,7 +49,7 @@ def neutral() -> Callable:
 
 
 def cvar(alpha: float = 0.1) -> Callable:
-    """CVaR_α by Acerbi's formula (paper eq. 5): β(u) = α·u, i.e. τ ~ U(0, α); α = 1 is the mean."""
+    """CVaR_α by Acerbi's formula (paper eq. 7): β(u) = α·u, i.e. τ ~ U(0, α); α = 1 is the mean."""
     if not 0.0 < alpha <= 1.0:
         raise DistortionError(f"cvar: alpha must be in (0, 1], got {alpha}")
 
@@ -101,48 +93,7 @@ def power(eta: float = -2.0) -> Callable:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# The standard normal without SciPy (used by wang, and by the Gaussian CVaR of WCPG)
-# ---------------------------------------------------------------------------------------------------------------
-_erfc = np.frompyfunc(math.erfc, 1, 1)
-
-
-def normal_cdf(x):
-    """Φ(x) = ½ erfc(−x/√2), elementwise, float64; erfc keeps full relative precision in the lower tail."""
-    x = np.asarray(x, dtype=np.float64)
-    return 0.5 * np.asarray(_erfc(-x / math.sqrt(2.0)), dtype=np.float64)  # frompyfunc gives a float for 0-d x
-
-
-def normal_pdf(x):
-    """φ(x) = exp(−x²/2)/√(2π)."""
-    x = np.asarray(x, dtype=np.float64)
-    return np.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
-
-
-def normal_ppf(p):
-    """Φ⁻¹(p) for p in (0, 1): Acklam's rational approximation refined by two Newton steps (relative error < 1e-9)."""
-    p = np.asarray(p, dtype=np.float64)
-    a = [-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02, 1.383577518672690e+02,
-         -3.066479806614716e+01, 2.506628277459239e+00]
-    b = [-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02, 6.680131188771972e+01,
-         -1.328068155288572e+01]
-    c = [-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00, -2.549732539343734e+00,
-         4.374664141464968e+00, 2.938163982698783e+00]
-    d = [7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00, 3.754408661907416e+00]
-    q = np.minimum(p, 1.0 - p)                            # the tails are symmetric
-    t = np.sqrt(-2.0 * np.log(np.maximum(q, 1e-300)))
-    tail = (((((c[0] * t + c[1]) * t + c[2]) * t + c[3]) * t + c[4]) * t + c[5]) / \
-           ((((d[0] * t + d[1]) * t + d[2]) * t + d[3]) * t + 1.0)
-    r = (p - 0.5) ** 2
-    central = (((((a[0] * r + a[1]) * r + a[2]) * r + a[3]) * r + a[4]) * r + a[5]) * (p - 0.5) / \
-              (((((b[0] * r + b[1]) * r + b[2]) * r + b[3]) * r + b[4]) * r + 1.0)
-    x = np.where(q > 0.02425, central, np.where(p < 0.5, tail, -tail))
-    for _ in range(2):                                    # Newton on Φ(x) − p = 0
-        x = x - (normal_cdf(x) - p) / np.maximum(normal_pdf(x), 1e-300)
-    return x
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# The registry and the spec strings
+# Names for spec strings, and the checked distortion every config holds
 # ---------------------------------------------------------------------------------------------------------------
 REGISTRY: dict[str, Callable[..., Callable]] = {
     "neutral": neutral, "cvar": cvar, "cpw": cpw, "wang": wang, "power": power,
@@ -158,7 +109,7 @@ def register(name: str, factory: Callable[..., Callable]) -> None:
 
 
 class Distortion:
-    """A checked distortion: call it like ``beta``; ``.spec`` is the string that rebuilds it."""
+    """A checked distortion: call it like ``beta``; ``.spec`` is its label, the string that rebuilds it."""
 
     def __init__(self, beta: Callable, spec: str, from_string: bool = False):
         self.beta, self.spec, self.from_string = beta, spec, from_string
@@ -170,77 +121,42 @@ class Distortion:
     def __repr__(self) -> str:
         return f"Distortion({self.spec!r})"
 
+    def __str__(self) -> str:   # its label, as a config that held the spec string would print it
+        return self.spec
+
     def __reduce__(self):  # a distortion given by a spec string crosses into worker processes as that string
         return (get, (self.spec,)) if self.from_string else (Distortion, (self.beta, self.spec))
 
+    def __copy__(self):    # checked and never changed: copies of a config share it (a file is not run again)
+        return self
 
-def _parse_args(text: str) -> tuple[list, dict]:
-    args, kwargs = [], {}
-    for part in filter(None, text.split(",")):
-        key, eq, value = part.partition("=")
-        try:
-            val = float(value if eq else key)
-        except ValueError:
-            raise DistortionError(f"distortion parameter {part!r} is not a number; write e.g. "
-                                  f"'cvar:0.1' or 'cvar:alpha=0.1'") from None
-        (kwargs.__setitem__(key.strip(), val) if eq else args.append(val))
-    return args, kwargs
-
-
-def _load_function(target: str, name: str) -> Callable:
-    """``"path/to/file.py"`` or ``"package.module"`` and a function name -> the function."""
-    if target.endswith(".py") or os.sep in target:
-        path = os.path.abspath(target)
-        if not os.path.isfile(path):
-            raise DistortionError(f"distortion file {target!r} not found (looked at {path})")
-        modname = "tinyoraac_user_" + os.path.splitext(os.path.basename(path))[0]
-        spec = importlib.util.spec_from_file_location(modname, path)
-        module = importlib.util.module_from_spec(spec)
-        try:
-            spec.loader.exec_module(module)
-        except Exception as e:
-            raise DistortionError(f"importing {target} failed: {type(e).__name__}: {e}") from e
-        sys.modules.setdefault(modname, module)
-    else:
-        try:
-            module = importlib.import_module(target)
-        except ImportError as e:
-            raise DistortionError(f"unknown distortion {target!r}: not one of {sorted(REGISTRY)} "
-                                  f"and not an importable module ({e})") from e
-    fn = getattr(module, name, None)
-    if not callable(fn):
-        raise DistortionError(f"{target} has no function {name!r}")
-    return fn
+    def __deepcopy__(self, memo):
+        return self
 
 
 def get(spec) -> Distortion:
-    """Resolve a spec (string, callable or :class:`Distortion`) into a checked :class:`Distortion`."""
+    """A spec (string, callable or :class:`Distortion`) as a checked :class:`Distortion`; a Distortion is returned
+    as it is, so a config that receives one from another config neither parses nor checks it again."""
     if isinstance(spec, Distortion):
         return spec
     if callable(spec):
-        return Distortion(spec, getattr(spec, "__name__", "custom"))
-    if not isinstance(spec, str) or not spec.strip():
-        raise DistortionError(f"a distortion is a spec string such as 'cvar:0.1' or a function, got {spec!r}")
-    spec = spec.strip()
-    head, _, rest = spec.partition(":")
-    if head in REGISTRY:
-        try:
-            args, kwargs = _parse_args(rest)
-        except DistortionError as e:  # "cvar:cvar" may mean a function cvar in a file cvar.py
-            raise DistortionError(f"{e}. ({head!r} is a built-in distortion; for a function in your own file "
-                                  f"write '{head}.py:{rest.split(':')[0]}')") from None
-        try:
-            beta = REGISTRY[head](*args, **kwargs)
-        except TypeError as e:
-            raise DistortionError(f"bad parameters for distortion {head!r}: {e}") from e
-        return Distortion(beta, spec, from_string=True)
-    if not rest:
-        raise DistortionError(f"unknown distortion {spec!r}: use one of {sorted(REGISTRY)} (e.g. 'cvar:0.1'), "
-                              f"'file.py:function', 'module:function', or register() your own")
-    name, _, params = rest.partition(":")
-    fn = _load_function(head, name)
-    args, kwargs = _parse_args(params)
-    return Distortion(functools.partial(fn, *args, **kwargs) if (args or kwargs) else fn, spec, from_string=True)
+        return Distortion(spec, label(spec))
+    return Distortion(resolve(spec, REGISTRY), spec.strip(), from_string=True)
+
+
+def label(distortion) -> str:
+    """The text that names a distortion in configs, logs, checkpoints and folder names: a spec string as written
+    (``"cvar:0.1"``), a :class:`Distortion`'s ``spec``, a function's ``__name__`` (``"custom"`` without one)."""
+    if isinstance(distortion, Distortion):
+        return distortion.spec
+    if isinstance(distortion, str):
+        return distortion.strip()
+    return getattr(distortion, "__name__", "custom")
+
+
+def sample_tau(distortion, rng: np.random.Generator, shape) -> np.ndarray:
+    """τ_k = β(u_k) with u_k ~ U(0, 1): the K actor quantiles of eq. 6, float32 of the given shape."""
+    return distortion(uniform(rng, shape))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -280,9 +196,3 @@ def check(beta: Callable, name: str = "distortion", tol: float = 1e-6) -> None:
         i = int(np.argmin(drop))
         raise DistortionError(f"{name} is decreasing between u = {grid[i]:.3f} and u = {grid[i + 1]:.3f} "
                               f"(τ falls by {-drop[i]:.3g}): β must be non-decreasing")
-
-
-def sample_tau(distortion, rng: np.random.Generator, shape) -> np.ndarray:
-    """τ_k = β(u_k) with u_k ~ U(0, 1): the K actor quantiles of eq. 4, float32 of the given shape (a list of
-    generators, a population's, gives (P, *shape): ``utils.uniform``)."""
-    return distortion(uniform(rng, shape))

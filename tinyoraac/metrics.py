@@ -1,6 +1,6 @@
 """Risk metrics of a sample of episode returns: the numbers every table in the project reports.
 
-``cvar(returns, alpha)`` is Acerbi's formula (paper eq. 5, Section 3.2) applied to the *empirical* distribution
+``cvar(returns, alpha)`` is Acerbi's formula (paper eq. 7, Section 3.2) applied to the *empirical* distribution
 of the returns: CVaR_α = (1/α) ∫_0^α F⁻¹(u) du, where F⁻¹ is the empirical quantile function (a step function).
 When α·n is a whole number this is exactly "the mean of the worst α·n returns"; otherwise the return on the
 boundary enters with a fractional weight. It is defined for any n ≥ 1 (with n < 1/α it is the worst return

@@ -6,26 +6,36 @@ loss with respect to a whole network at once and returns a pytree of the same sh
 Float32, forward *and* backward. Under NumPy 2 (NEP 50) a Python float times a float32 array stays float32,
 but some autograd gradient rules silently build float64 arrays: the vjp of ``np.mean`` divides by a float64
 count, and those of ``np.maximum`` / ``np.where`` build float64 masks. The differentiated code in tinyoraac
-therefore uses upcast-safe forms only: ``np.sum(x) / x.size`` instead of ``np.mean``, :func:`relu` and
-:func:`linear` (primitives whose gradients we wrote) instead of ``np.maximum``, boolean masks multiplied in
-instead of ``np.where``; and never ``np.float64`` constants.
-``tests/test_losses.py`` traces the dtype of every intermediate value to hold this.
+therefore uses upcast-safe forms only: :func:`mean` (sum / size) instead of ``np.mean``, :func:`relu` (a
+primitive whose gradient we wrote) instead of ``np.maximum``, boolean masks multiplied in instead of
+``np.where``; and never ``np.float64`` constants. ``tests/test_losses.py`` traces the dtype of every value.
 
 Autograd's rules for differentiated code: no in-place assignment (``a[i] = ...``, ``a += b``), no ``A.dot(B)``
 (use ``A @ B``). Code that is *not* differentiated (Adam, Polyak) is in place for speed.
+
+Two switches, read at every call (docs/architecture.md, "Speed"):
+* ``FUSED`` (default on; ``TINYORAAC_FUSED=0`` turns it off): a dense layer is ``lib/fused.py``'s single autograd
+  node with a hand-written gradient instead of the plain ``x @ W + b`` below. The same layer up to float32
+  rounding, faster, and the one every published number was made with.
+* ``STACKED``: set only by ``population.update`` while P agents stacked on a first axis update as one; then
+  :func:`mean` is one mean per agent. It is the one line of the learning code that knows about populations.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
+import autograd
 import autograd.numpy as anp
 import numpy as np
-from autograd.extend import defvjp, defvjp_argnums, primitive
+from autograd.extend import defvjp, primitive
 
-from .utils import TinyOraacError, atomic_write, keep_freed_memory
+from .lib import fused
+from .utils import TinyOraacError, atomic_write
 
 F32 = np.float32
-MALLOC_TUNED = keep_freed_memory()  # 10-20% faster updates (see utils.keep_freed_memory)
+FUSED = os.environ.get("TINYORAAC_FUSED", "1") != "0"
+STACKED = False
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -90,58 +100,14 @@ def relu(x):
 defvjp(relu, lambda ans, x: lambda g: g * (ans > 0))
 
 
-@primitive
 def linear(layer: dict, x, activate: bool = False):
-    """The layer ``{"W", "b"}`` applied to x (..., n_in) -> (..., n_out): ``relu?(x @ W + b)``.
+    """The dense layer ``{"W": (n_in, n_out), "b": (n_out,)}`` on x (..., n_in) -> (..., n_out): relu?(x @ W + b).
 
-    A single autograd primitive with the hand-written gradient below (checked against finite differences in
-    ``tests/test_nn.py``). Fusing matmul, bias and ReLU makes one node and one output array instead of four,
-    which matters when x is the (B, N, d) quantile embedding of the critic. The layer enters whole and its
-    gradient is the dict ``{"W": dW, "b": db}``, so autograd does not trace the look-ups ``layer["W"]`` and
-    ``layer["b"]``, each a node of its own with a container gradient (a critic update about 15% faster).
-
-    A *population* (``tinyoraac.population``: P networks trained as one) stacks every leaf on a new first
-    axis, W (P, n_in, n_out) and b (P, n_out), and x is (P, ..., n_in): agent p's inputs meet agent p's weights.
-    """
-    W = layer["W"]
-    out = np.matmul(_rows(x, W), W)                                 # (M, n_out), or (P, M, n_out)
-    out += layer["b"][..., None, :]                                 # + (1, n_out), or + (P, 1, n_out)
-    if activate:
-        np.maximum(out, 0, out=out)
-    return out.reshape(x.shape[:-1] + W.shape[-1:])                 # (..., n_out)
-
-
-def _rows(x, W):
-    """x (..., n) as the rows of one matrix (M, n), or of one per agent (P, M, n) when W is stacked (P, n, ·)."""
-    return x.reshape(W.shape[:-2] + (-1, x.shape[-1]))
-
-
-def _linear_vjp(argnums, ans, args, kwargs):
-    layer, x = args[0], args[1]
-    activate = args[2] if len(args) > 2 else kwargs.get("activate", False)
-    W = layer["W"]
-
-    def vjp(g):
-        if activate:
-            g = g * (ans > 0)                                       # back through the ReLU
-        g2 = _rows(g, W)                                            # (M, n_out) [or (P, M, n_out)]
-        grads = {0: lambda: {"W": np.matmul(np.swapaxes(_rows(x, W), -1, -2), g2),   # dL/dW  (n_in, n_out)
-                             "b": g2.sum(axis=-2)},                 # dL/db  (n_out,)
-                 1: lambda: _times_transpose(g2, W).reshape(x.shape)}  # dL/dx  (..., n_in)
-        return [grads[i]() for i in argnums]                        # only what autograd asks for
-    return vjp
-
-
-def _times_transpose(g, W):
-    """g @ Wᵀ: (M, n_out) @ (n_out, n_in) [or stacked]. A scalar output (n_out = 1, the critic's head) makes it an
-    outer product, which BLAS does 5× slower than the elementwise product that gives the same numbers (each
-    entry is one product g_i·w_j either way)."""
-    if W.shape[-1] == 1:
-        return g * np.swapaxes(W, -1, -2)                           # (M, 1) * (1, n_in)
-    return np.matmul(g, np.swapaxes(W, -1, -2))
-
-
-defvjp_argnums(linear, _linear_vjp)
+    With ``FUSED`` this is ``lib/fused.py``'s primitive instead: the same function, one autograd node."""
+    if FUSED:
+        return fused.linear(layer, x, activate)
+    out = x @ layer["W"] + layer["b"]                               # (..., n_in) @ (n_in, n_out) + (n_out,)
+    return relu(out) if activate else out
 
 
 def mlp(params: list[dict], x, activate_last: bool = False):
@@ -152,15 +118,10 @@ def mlp(params: list[dict], x, activate_last: bool = False):
 
 
 def mean(x):
-    """``np.mean`` whose gradient stays float32: sum / size."""
+    """The mean of x's entries: ``np.mean`` whose gradient stays float32 (sum / size)."""
+    if STACKED:                  # a population's (P, ...) array: each agent's mean, (P,) (population.py)
+        return anp.sum(x, axis=tuple(range(1, x.ndim))) / int(np.prod(x.shape[1:]))
     return anp.sum(x) / x.size
-
-
-def agent_mean(x, k: int):
-    """The mean over the last ``k`` axes, float32-safe: a scalar for one agent's (B, ...) array, one value per
-    agent, (P,), for a population's (P, B, ...) one (``tinyoraac.population``). Bit for bit ``mean`` for one agent."""
-    axes = tuple(range(-k, 0))
-    return anp.sum(x, axis=axes) / int(np.prod(x.shape[-k:]))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -226,6 +187,22 @@ def _views(tree, flat):
         end[0] += np.size(x)
         return flat[end[0] - np.size(x):end[0]].reshape(np.shape(x))
     return tree_map(view, tree)
+
+
+def adam_step(opt: Adam, params, loss_fn, *args, name: str = "network"):
+    """One step of ``opt`` on ``loss_fn(params, *args)``, ``params`` changed in place; returns the loss before it.
+
+    Raises FloatingPointError, changing nothing, if the loss or its gradient has NaN or inf values. The gradient
+    is the loss's vjp pulled back from ones: ``value_and_grad`` for a scalar loss, and for a population's loss
+    (one value per agent, ``STACKED``) each agent's own gradient in its slice."""
+    vjp, loss = autograd.make_vjp(loss_fn)(params, *args)
+    if not np.all(np.isfinite(loss)):
+        raise FloatingPointError(f"the {name} loss is {loss}")
+    try:
+        opt.step(params, vjp(np.ones_like(loss)))                   # checks the gradient first
+    except FloatingPointError:
+        raise FloatingPointError(f"the {name} gradient has NaN or inf values") from None
+    return loss
 
 
 def polyak(target, source, mu: float):

@@ -173,25 +173,6 @@ def progress(iterable: Iterable, total: int | None = None, desc: str = "") -> It
             p.update(1)
 
 
-def keep_freed_memory() -> bool:
-    """Ask glibc to keep freed memory for reuse instead of returning it to the OS after every large array.
-
-    Training allocates and frees arrays of several MB hundreds of times per step; by default glibc hands
-    such blocks back to the kernel and page-faults them in again, which costs 10-20% of an update (measured in
-    ``benchmarks/bench_oraac.py``). The process keeps its peak footprint instead. Linux with glibc only; set
-    ``TINYORAAC_MALLOC=default`` to leave malloc alone. Returns whether the settings were applied.
-    """
-    if not sys.platform.startswith("linux") or os.environ.get("TINYORAAC_MALLOC") == "default":
-        return False
-    try:
-        import ctypes
-        libc = ctypes.CDLL("libc.so.6")
-        M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
-        return bool(libc.mallopt(M_MMAP_THRESHOLD, 32 * 2**20) and libc.mallopt(M_TRIM_THRESHOLD, 2**30))
-    except (OSError, AttributeError):
-        return False
-
-
 def parse_settings(items, hint: str = "a setting") -> dict:
     """``--set KEY=VALUE`` options to ``{KEY: VALUE}``; VALUE is read as JSON (numbers, true/false, [64, 64]) and
     kept as a plain string otherwise (e.g. a distortion spec). TinyOraacError names a malformed item and ``hint``."""
@@ -215,8 +196,5 @@ def as_generator(seed_or_rng) -> np.random.Generator:
 
 
 def uniform(rng, shape) -> np.ndarray:
-    """U(0, 1) draws as float32 of ``shape``. ``rng`` is a generator, or a list of P generators (a population,
-    ``tinyoraac.population``): then (P, *shape), row p drawn from ``rng[p]``, the numbers agent p alone would draw."""
-    if isinstance(rng, (list, tuple)):
-        return np.stack([g.uniform(size=shape).astype(np.float32) for g in rng])
+    """U(0, 1) draws of ``rng`` as float32 of ``shape``."""
     return rng.uniform(size=shape).astype(np.float32)

@@ -1,7 +1,7 @@
-"""The conditional VAE that learns the behaviour policy π^IL (paper Section 3.3, eq. 7-8).
+"""The conditional VAE that learns the behaviour policy π^IL (paper Section 3.3, eq. 9-10).
 
-    μ, Σ = E_φ1(s, a);   z ~ N(μ, Σ);   b = D_φ2(s, z)                                        (eq. 7)
-    L_VAE(φ) = E[(a − D(s, z))² + ½ KL(N(μ, Σ) ‖ N(0, I))]                                   (eq. 8)
+    μ, Σ = E_φ1(s, a);   z ~ N(μ, Σ);   b = D_φ2(s, z)                                        (eq. 9)
+    L_VAE(φ) = E[(a − D(s, z))² + ½ KL(N(μ, Σ) ‖ N(0, I))]                                  (eq. 10)
 
 Details follow BCQ (Fujimoto et al. 2019, their Appendix D and public code), which the paper builds on:
 * encoder and decoder are MLPs with two hidden ReLU layers (750 units in the paper, configurable);
@@ -46,7 +46,7 @@ def decode(params: dict, s, z, low, high):
 
 
 def vae_loss(params: dict, s, a, eps, low, high):
-    """L_VAE (eq. 8) with the re-parameterisation z = μ + σ·ε; ``eps`` (B, L) ~ N(0, I) is passed in.
+    """L_VAE (eq. 10) with the re-parameterisation z = μ + σ·ε; ``eps`` (B, L) ~ N(0, I) is passed in.
 
     Returns the scalar loss. KL(N(μ, σ²) ‖ N(0, 1)) = ½ Σ (μ² + σ² − 1 − log σ²) per sample.
     """
@@ -67,3 +67,8 @@ def sample(params: dict, s, rng: np.random.Generator, low, high):
 def mode(params: dict, s, low, high):
     """The decoder at z = 0: the deterministic behaviour action used by ``act``."""
     return decode(params, s, np.zeros((s.shape[0], latent_dim(params)), F32), low, high)
+
+
+def behaviour(params: dict, s, low, high, rng: np.random.Generator | None = None):
+    """The behaviour action b of acting: the decoder's most typical action (z = 0), or b ~ VAE(s) given ``rng``."""
+    return mode(params, s, low, high) if rng is None else sample(params, s, rng, low, high)

@@ -1,4 +1,4 @@
-"""The replay buffer of the off-policy loop (``tinyoraac.online``), with the n-step returns of its targets.
+"""The replay buffer of the off-policy loop (``training.online``), with the n-step returns of its targets.
 
 ``sample`` draws B transitions uniformly and, for ``n_step`` = n > 1, replaces each 1-step reward by the n-step
 return along the agent's own actions: Σ_{k<m} γ^k r_{t+k}, bootstrapped with γ^m from row t+m−1's s', where
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .nn import F32
+from ..nn import F32
 
 
 class ReplayBuffer:
@@ -17,6 +17,7 @@ class ReplayBuffer:
 
     Each transition also records whether its action was the agent's (``agent``) and whether the episode ended
     with it (``end``: terminated or truncated), which is where an n-step return (``n_step`` > 1) must stop."""
+    FIELDS = ("s", "a", "r", "s2", "d", "agent", "end")   # its arrays, as checkpoints save them
 
     def __init__(self, S: int, A: int, size: int, n_step: int = 1, gamma: float = 0.99):
         self.s, self.s2 = np.zeros((size, S), F32), np.zeros((size, S), F32)
@@ -48,6 +49,3 @@ class ReplayBuffer:
         return {"s": (self.s[idx] - s_mean) / s_std, "a": self.a[idx], "r": R.astype(F32),
                 "s2": (self.s2[last] - s_mean) / s_std, "d": self.d[last],
                 "g": (gk[m - 1] * (1.0 - self.d[last])).astype(F32)}    # the bootstrap's discount γ^m (1 − d)
-
-
-BUFFER_FIELDS = ("s", "a", "r", "s2", "d", "agent", "end")

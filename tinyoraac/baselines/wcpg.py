@@ -13,10 +13,10 @@ and the actor maximises it. On the car this is the assumption that fails: the re
 −230 + 370 − 25·Bin(12, 0.2), a binomial with a long discrete left tail, and the Gaussian with the same mean and
 variance puts too little mass there (notebook 01 shows it numerically).
 
-API as ``tinyoraac.oraac``: ``Config`` (a subclass of ``oraac.Config``, plus ``alpha``), ``init``, ``update``,
-``act``, ``moments`` and ``quantiles``. Tang et al. also feed α to the networks to learn all levels at once; we fix
-α. With ``use_vae=True`` this is **O-WCPG**: the same VAE and perturbation actor as O-RAAC (``tinyoraac.vae``,
-``tinyoraac.actor``), only the critic and the actor's objective change.
+The agent is ``AGENT`` (``tinyoraac.agent``, as O-RAAC's): ``Config``, ``init``, ``update``, ``act``, and
+``quantiles`` (the Gaussian's); ``train`` is the offline loop with it. Tang et al. also feed α to the networks to
+learn all levels at once; we fix α. With ``use_vae=True`` this is **O-WCPG**: the same VAE and perturbation actor
+as O-RAAC (``tinyoraac.vae``, ``tinyoraac.actor``), only the critic and the actor's objective change.
 Network: Q and M are two MLPs on [s, a] with two hidden ReLU layers of ``critic_width`` units.
 """
 from __future__ import annotations
@@ -26,31 +26,31 @@ from dataclasses import dataclass
 import autograd.numpy as anp
 import numpy as np
 
-from . import oraac
-from .actor import init_actor, policy
-from .distortions import normal_pdf, normal_ppf
-from .nn import F32, Adam, agent_mean, init_mlp, mlp, polyak, tree_copy
-from .oraac import _step  # make_vjp, NaN checks of loss and gradient, one Adam step
-from .utils import TinyOraacError, as_generator
-from .vae import init_vae, sample, vae_loss
+from ..actor import act as actor_act, init_actor, policy
+from ..agent import Agent, PerturbationConfig, TrainState, actor_turn, new_state, observe, step
+from ..lib.normal import normal_pdf, normal_ppf
+from ..nn import F32, init_mlp, mean, mlp, polyak
+from ..training import loop
+from ..utils import TinyOraacError, as_generator
+from ..vae import init_vae, latent_dim, sample, vae_loss
 
 VAR_FLOOR = 1e-6  # σ² is clipped below at this value (scaled reward units) before the square root
 
 
 @dataclass
-class Config(oraac.Config):
-    """O-RAAC's hyperparameters (the quantile ones are unused) plus the CVaR level of the Gaussian actor."""
+class Config(PerturbationConfig):
+    """WCPG's hyperparameters (``tinyoraac.agent`` has the shared ones): the Gaussian critic and its CVaR level."""
     alpha: float = 0.1                             # α of the Gaussian CVaR the actor maximises
-    distortion: object = "neutral"                 # unused by WCPG (kept so oraac.Config's checks pass)
+    critic_width: int = 64                         # hidden width of the two moment critics Q and M
 
+    PRESETS = {"cpu": {}, "paper": dict(critic_width=256, actor_hidden=(400, 300, 300), vae_hidden=(750, 750),
+                                        batch_size=256, gamma=0.99, mu=0.005, steps=200_000)}
     ALGOS = {"o-wcpg": {}, "wcpg": dict(use_vae=False, lam=1.0)}
 
     def __post_init__(self):
         super().__post_init__()
         if not 0.0 < self.alpha <= 1.0:
             raise TinyOraacError(f"alpha must be in (0, 1], got {self.alpha}")
-        if self.imitation_only:
-            raise TinyOraacError("imitation_only is an O-RAAC option; use oraac.Config.preset(algo='vae')")
 
 
 def cvar_factor(alpha: float) -> float:
@@ -90,71 +90,67 @@ def bellman_targets(r, d, q2, m2, gamma: float, g=None):
 def critic_loss(params: dict, s, a, y_q, y_m):
     """Mean squared Bellman errors of Q and M (their sum): scalar."""
     q, m = moments(params, s, a)
-    return agent_mean((q - y_q) ** 2, 1) + agent_mean((m - y_m) ** 2, 1)
+    return mean((q - y_q) ** 2) + mean((m - y_m) ** 2)
 
 
 def actor_loss(actor_params, critic_params, s, b, alpha, lam, low, high):
     """−E_s[Gaussian CVaR_α(s, π_θ(s))]."""
     a = policy(actor_params, s, b, lam, low, high)                     # (B, A)
     q, m = moments(critic_params, s, a)
-    return -agent_mean(gaussian_cvar(q, m, alpha), 1)
+    return -mean(gaussian_cvar(q, m, alpha))
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# The same lifecycle as oraac: init, update, act
+# The agent: init, update, act
 # ---------------------------------------------------------------------------------------------------------------
-def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None) -> oraac.TrainState:
-    """Fresh networks; the state is an ``oraac.TrainState`` with params {"critic": {q, m}, "actor", "vae"}."""
+def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None) -> TrainState:
+    """Fresh networks: params {"critic": {q, m}, "actor", "vae"} (the VAE empty for WCPG)."""
     if not isinstance(config, Config):
         raise TinyOraacError(f"wcpg.init needs a wcpg.Config, got {type(config).__name__}")
     rng = as_generator(rng)
-    low = np.broadcast_to(np.asarray(low, F32), (A,)).copy()
-    high = np.broadcast_to(np.asarray(high, F32), (A,)).copy()
     params = {"critic": init_moments(rng, S, A, config.critic_width),
               "actor": init_actor(rng, S, A, config.actor_hidden, perturbation=config.use_vae),
               "vae": init_vae(rng, S, A, config.vae_hidden, config.vae_latent) if config.use_vae else {}}
     lrs = {"critic": config.lr_critic, "actor": config.lr_actor, "vae": config.lr_vae}
-    opts = {k: Adam(params[k], lrs[k]) for k in params if params[k]}
-    return oraac.TrainState(config, params, {k: tree_copy(params[k]) for k in ("critic", "actor")}, opts, low,
-                            high, np.zeros(S, F32) if s_mean is None else np.asarray(s_mean, F32),
-                            np.ones(S, F32) if s_std is None else np.asarray(s_std, F32))
+    return new_state(config, params, lrs, S, A, low, high, s_mean, s_std)
 
 
-def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tuple[oraac.TrainState, dict]:
-    """One iteration on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised states), in place.
-
-    A population (``tinyoraac.population``) works as in ``oraac.update``: a first axis P everywhere."""
+def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[TrainState, dict]:
+    """One iteration on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised states), in place."""
     cfg, p = state.config, state.params
     s, a, s2, d = batch["s"], batch["a"], batch["s2"], batch["d"]
     r = F32(cfg.reward_scale) * batch["r"]                             # (B,) scaled reward units
-    B = s.shape[-2]
     metrics = {}
     if cfg.use_vae:  # 1. the imitation learner (O-WCPG)
-        eps = rng.standard_normal((B, p["vae"]["enc"][-1]["W"].shape[1] // 2)).astype(F32)
-        metrics["vae_loss"] = _step(state, "vae", vae_loss, s, a, eps, state.low, state.high)
+        eps = rng.standard_normal((cfg.batch_size, latent_dim(p["vae"]))).astype(F32)      # (B, L)
+        metrics["vae_loss"] = step(state, "vae", vae_loss, s, a, eps, state.low, state.high)
     # 2. the two moment critics, targets from the target networks
     b2 = sample(p["vae"], s2, rng, state.low, state.high) if cfg.use_vae else None
     a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)             # (B, A)
     q2, m2 = moments(state.targets["critic"], s2, a2)                                      # (B,), (B,)
     y_q, y_m = bellman_targets(r, d, q2, m2, cfg.gamma, batch.get("g"))
-    metrics["critic_loss"] = _step(state, "critic", critic_loss, s, a, y_q, y_m)
+    metrics["critic_loss"] = step(state, "critic", critic_loss, s, a, y_q, y_m)
+    metrics["z_target_mean"] = np.float64(mean(y_q)) / cfg.reward_scale                   # reward units
     # 3. the actor, on the Gaussian CVaR of the updated critic (every actor_every-th update)
-    if oraac.actor_turn(state):
+    if actor_turn(state):
         b = sample(p["vae"], s, rng, state.low, state.high) if cfg.use_vae else None
-        metrics["actor_loss"] = _step(state, "actor", actor_loss, p["critic"], s, b, cfg.alpha, cfg.lam,
-                                      state.low, state.high)
+        metrics["actor_loss"] = step(state, "actor", actor_loss, p["critic"], s, b, cfg.alpha, cfg.lam,
+                                     state.low, state.high)
         polyak(state.targets["actor"], p["actor"], cfg.mu)
-    metrics["z_target_mean"] = oraac._value(np.mean(y_q, axis=-1)) / cfg.reward_scale
     # 4. soft update of the critic's target network (the actor's is in step 3)
     polyak(state.targets["critic"], p["critic"], cfg.mu)
     state.step += 1
     return state, metrics
 
 
-act = oraac.act  # the policy on raw states: identical networks and conventions
+def act(state: TrainState, s, rng: np.random.Generator | None = None) -> np.ndarray:
+    """The policy on raw states s (n, S) or (S,), O-RAAC's actor: b at z = 0 (b ~ VAE(s) given ``rng``) for O-WCPG."""
+    s, single = observe(state, s)                                                          # (n, S)
+    a = actor_act(state.params["actor"], state.params["vae"], s, state.config.lam, state.low, state.high, rng)
+    return a[0] if single else a
 
 
-def gaussian(state: oraac.TrainState, s, a) -> tuple[np.ndarray, np.ndarray]:
+def gaussian(state: TrainState, s, a) -> tuple[np.ndarray, np.ndarray]:
     """The learned mean μ(s, a) and std σ(s, a) of the return, on raw states, in reward units: (B,), (B,)."""
     s = (np.asarray(s, F32) - state.s_mean) / state.s_std
     q, m = moments(state.params["critic"], s, np.asarray(a, F32))
@@ -162,8 +158,16 @@ def gaussian(state: oraac.TrainState, s, a) -> tuple[np.ndarray, np.ndarray]:
     return q / state.config.reward_scale, sd / state.config.reward_scale
 
 
-def quantiles(state: oraac.TrainState, s, a, tau) -> np.ndarray:
+def quantiles(state: TrainState, s, a, tau) -> np.ndarray:
     """The Gaussian quantile function μ + σΦ⁻¹(τ): s (B, S), a (B, A), tau (B, N) -> (B, N), reward units."""
     mu, sd = gaussian(state, s, a)
     z = normal_ppf(np.clip(np.asarray(tau, np.float64), 1e-9, 1 - 1e-9))  # (B, N)
     return (mu[:, None] + sd[:, None] * z).astype(F32)                     # (B, 1) + (B, 1)·(B, N)
+
+
+def train(config: Config, dataset: dict, **kwargs) -> dict:
+    """Train WCPG, or O-WCPG with ``use_vae``, on ``dataset``: ``training.loop.train(AGENT, ...)``."""
+    return loop.train(AGENT, config, dataset, **{"name": "O-WCPG" if config.use_vae else "WCPG", **kwargs})
+
+
+AGENT = Agent("WCPG", Config, init, update, act, quantiles)

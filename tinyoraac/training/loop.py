@@ -1,23 +1,17 @@
-"""The offline training loop, for any agent module with ``init``, ``update`` and ``act`` (O-WCPG, BEAR).
+"""The offline training loop: Algorithm 1's loop over a fixed dataset, for any agent of ``tinyoraac.agent``.
 
-It is ``oraac.train``'s loop (best-by-CVaR selection, checkpoint/resume, Ctrl-C between steps, divergence
-errors) with the agent passed in instead of hard-wired, so that the baselines do not copy it. An agent is a
-module (or any object) with
-
-    init(config, S, A, low, high, rng, s_mean, s_std) -> state   (an ``oraac.TrainState``-like object)
-    update(state, batch, rng) -> (state, metrics)                  (raises FloatingPointError on divergence)
-    act(state, s (n, S)) -> actions (n, A)                         (deterministic, raw states)
-
-and a config with ``seed``, ``steps``, ``batch_size``, ``eval_every``, ``log_every``, ``normalize_states`` and
-``to_dict()``. ``oraac.train`` is ``loop.train(oraac, ...)``.
+Every agent's ``train`` is ``loop.train(AGENT, config, dataset, ...)``: batches drawn uniformly from the dataset,
+one ``agent.update`` each, evaluations every ``eval_every`` steps with the checkpoint of the best CVaR_0.1 kept
+(Appendix "MuJoCo"), checkpoints that resume bit for bit, Ctrl-C between steps, divergence errors. The config is
+an ``agent.AgentConfig`` (``seed``, ``steps``, ``batch_size``, ``eval_every``, ``log_every``, ``normalize_states``).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import checkpoint
-from .nn import F32, check_finite, tree_copy
-from .utils import DivergenceError, Progress, TinyOraacError, TrainingInterrupted, interrupt_between_steps
+from ..nn import F32, check_finite, tree_copy
+from ..utils import DivergenceError, Progress, TinyOraacError, TrainingInterrupted, interrupt_between_steps
 
 
 def batches_from(dataset: dict, state):
@@ -30,14 +24,16 @@ def batches_from(dataset: dict, state):
     return lambda idx: {"s": s[idx], "a": a[idx], "r": r[idx], "s2": s2[idx], "d": d[idx]}
 
 
-def train(agent, config, dataset: dict, low=-1.0, high=1.0, evaluate=None, progress: bool = True,
-          checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False, name: str = "train") -> dict:
-    """Train ``agent`` on ``dataset`` (D4RL keys) for ``config.steps`` updates; returns the history.
+def train(agent, config, dataset: dict, *, low=-1.0, high=1.0, evaluate=None, progress: bool = True,
+          checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False, name: str | None = None) -> dict:
+    """Train ``agent`` (an ``agent.Agent``) with ``config`` on ``dataset`` (D4RL keys) for ``config.steps`` updates.
 
-    Same contract as ``oraac.train``: ``evaluate(act_fn) -> {metric: value}`` every ``config.eval_every``
-    steps, the parameters with the best ``cvar_0.1`` kept in ``history["best"]``; with ``checkpoint_dir`` the
-    run is saved every ``checkpoint_every`` steps, at the end and on Ctrl-C, and ``resume=True`` continues it
-    bit for bit. History: ``{"config", "log", "evals", "state", "best"}``.
+    ``evaluate(act_fn) -> {metric: value}`` (optional) is called every ``config.eval_every`` steps with the
+    deterministic policy on raw states; the parameters with the best ``cvar_0.1`` are kept in ``history["best"]``
+    (the first of equal values). With ``checkpoint_dir`` the run is saved there every ``checkpoint_every`` steps,
+    at the end and on Ctrl-C; ``resume=True`` continues it, ending with exactly the parameters of an
+    uninterrupted run. ``low``, ``high``: the action bounds; ``name``: of the progress line (default the agent's).
+    History: ``{"config", "log": [{step, metrics}], "evals": [{step, metrics}], "state", "best"}``.
     """
     T = len(dataset["rewards"])
     if config.batch_size > T:
@@ -64,7 +60,7 @@ def train(agent, config, dataset: dict, low=-1.0, high=1.0, evaluate=None, progr
         if checkpoint_dir is not None:
             checkpoint.save(checkpoint_dir, state, rng, history)
 
-    with Progress(config.steps, name, enabled=progress) as bar, interrupt_between_steps() as ctrl_c:
+    with Progress(config.steps, name or agent.name, enabled=progress) as bar, interrupt_between_steps() as ctrl_c:
         bar.update(state.step)
         while state.step < config.steps:
             if ctrl_c.requested:  # Ctrl-C arrived during the last step: save between steps, then stop
@@ -72,6 +68,7 @@ def train(agent, config, dataset: dict, low=-1.0, high=1.0, evaluate=None, progr
                 raise TrainingInterrupted(state.step, checkpoint_dir)
             try:
                 _, m = agent.update(state, get_batch(rng.integers(0, T, config.batch_size)), rng)
+                m = {k: float(v) for k, v in m.items()}
                 if state.step % config.log_every == 0:  # a cheap pass over the parameters now and then
                     check_finite(state.params, f"parameters after step {state.step}")
             except FloatingPointError as e:

@@ -1,5 +1,5 @@
-"""The figures (the only module that imports matplotlib). Each function returns the Figure and, given a
-``path``, saves it as a PNG. Without a display (and outside Jupyter) the Agg backend is used.
+"""The car's figures (Section 5.1, Appendix "Car"). Each function takes plain data (arrays, dicts), returns the
+Figure and, given a ``path``, saves it as a PNG.
 
 * ``trajectories``: the paper's "car_trajs" figure (Appendix "Car"): position, velocity (with the speed limit)
   and acceleration against time, one line per seed, one column per algorithm;
@@ -10,30 +10,16 @@
 """
 from __future__ import annotations
 
-import os
-import sys
+import numpy as np
 
-import matplotlib
-
-if not os.environ.get("DISPLAY") and "ipykernel" not in sys.modules:
-    matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .metrics import cvar  # noqa: E402
+from ..metrics import cvar
+from .common import _save, plt
 
 COLORS = {"RAAC": "tab:blue", "D4PG": "tab:red", "WCPG": "tab:green"}
 
 
 def _color(name: str, i: int = 0):
     return COLORS.get(name.upper(), f"C{i % 10}")
-
-
-def _save(fig, path):
-    if path is not None:
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-    return fig
 
 
 def trajectories(trajs: dict, dt: float = 0.1, speed_limit: float = 1.0, goal: float = 2.5, path=None):
@@ -140,7 +126,3 @@ def policy_trace(traces: dict, v, x: float = 1.0, speed_limit: float = 1.0, path
         axes[i, 0].set_ylabel(f"v  (a at x = {x:g})")
     fig.colorbar(im, ax=axes, shrink=0.8, label="action a")
     return _save(fig, path)
-
-
-def close(fig) -> None:
-    plt.close(fig)

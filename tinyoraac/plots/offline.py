@@ -1,4 +1,4 @@
-"""The offline MuJoCo figures (Section 5.2, Appendix "MuJoCo"); matplotlib set up once in ``plots``.
+"""The offline MuJoCo figures (Section 5.2, Appendix "MuJoCo"), each drawn from plain data.
 
 Every function takes ``runs = {dataset: {row: [results.json of each seed, ...]}}`` (``table.load_runs``),
 returns the Figure and, given a ``path``, saves a PNG:
@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plots import _save, plt
+from ..data import episode_returns
+from ..training.evaluate import risk_histogram
+from .common import _save, plt
 
 COLORS = {"O-RAAC_0.1": "tab:blue", "O-RAAC_0.25": "tab:cyan", "O-RAAC_CPW": "tab:purple", "O-D4PG": "tab:red",
           "RAAC": "tab:orange", "VAE": "tab:green", "O-WCPG": "tab:olive", "BEAR": "tab:brown", "Behavior": "gray"}
@@ -101,8 +103,6 @@ def lambda_ablation(points: dict, path=None):
 def dataset_risk(ds: dict, path=None):
     """The risk variable of a dataset's next states (histogram) with the risky region shaded, and the
     distribution of its episode returns under the deterministic r̄ and the stochastic R."""
-    from .data import episode_returns
-    from .offline import risk_histogram
     h = risk_histogram(ds)
     edges = np.asarray(h["edges"])
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.3))

@@ -4,7 +4,7 @@ Error Reduction"): the risk-neutral offline baseline of Table 1 (O-RAAC paper Se
     python -m tinyoraac.offline --dataset hopper-medium --algo bear --seed 0
 
 BEAR-QL, one iteration of their Algorithm 1 (Section 4) on a batch of B transitions (s, a, r, s', d):
-  1. the behaviour model: one step of the conditional VAE (``tinyoraac.vae``, O-RAAC eq. 8; BCQ's, as the authors');
+  1. the behaviour model: one step of the conditional VAE (``tinyoraac.vae``, O-RAAC eq. 10; BCQ's, as the authors');
   2. an ensemble of K Q-functions regresses on the soft-clipped double-Q target (Algorithm 1, Q-update):
          y = r + γ(1 − d) max_{i ≤ p} [λ_clip min_j Q'_j(s', a'_i) + (1 − λ_clip) max_j Q'_j(s', a'_i)],
      a'_i ~ π'(s') (the target actor), p = 10;
@@ -26,28 +26,29 @@ leaves the support and Q diverges (hopper-medium, 800 steps: Q targets ≈ 1,200
 """
 from __future__ import annotations
 
-import dataclasses
-import types
 import zlib
 from dataclasses import dataclass
 
 import autograd.numpy as anp
 import numpy as np
 
-from . import loop, oraac
-from .nn import F32, Adam, init_mlp, mean, mlp, polyak, tree_copy
-from .oraac import _step as adam_step  # value_and_grad, NaN checks of loss and gradient, one Adam step
-from .utils import TinyOraacError, as_generator
-from .vae import PRIOR_CLIP, init_vae, latent_dim, vae_loss
+from ..agent import Agent, AgentConfig, TrainState, at_least_one, new_state, observe, step
+from ..nn import F32, init_mlp, mean, mlp, polyak
+from ..training import loop
+from ..utils import TinyOraacError, as_generator
+from ..vae import PRIOR_CLIP, init_vae, latent_dim, vae_loss
 
 MMD_JITTER = 1e-6  # added to MMD² under the square root (authors' code)
 SIGMA = {"laplacian": 10.0, "gaussian": 20.0}  # authors' readme: the two settings "that generally work well"
 
 
 @dataclass
-class Config:
-    """BEAR's hyperparameters. Defaults are CPU-sized; ``Config.preset("paper")`` gives the authors' sizes."""
-    seed: int = 0                          # seed of the one random generator of a run
+class Config(AgentConfig):
+    """BEAR's hyperparameters (``tinyoraac.agent`` has the shared ones). ``Config.preset("paper")``: the authors'
+    sizes. The shared ones against the authors': μ 0.005 as theirs, all three Adam rates 1e-3 (PyTorch's default),
+    B 256 (theirs 100; 256 as the other rows of the table), actor and critics 64-64 (theirs 400-300), VAE 256-256
+    (theirs, as BCQ's, 750-750), latent 2·|A| (as BCQ and the authors)."""
+    lr_actor: float = 1e-3                 # Adam rate of the Gaussian actor (authors: PyTorch's default)
     n_critics: int = 2                     # K, Q-functions of the ensemble (authors' public code: 2)
     lam_clip: float = 0.75                 # λ_clip of the soft-clipped target (Alg. 1; 0.75 in the authors' code)
     n_target_actions: int = 10             # p, actions a'_i ~ π'(s') in the target, max over them (authors: 10)
@@ -64,49 +65,25 @@ class Config:
     eval_samples: int = 0                  # act: 0 = tanh of the Gaussian mean; n = best of n samples by Q (BEAR's)
     log_std_min: float = -5.0              # the actor's log σ is clamped to [min, max] (ours, for stability)
     log_std_max: float = 2.0
-    gamma: float = 0.99                    # discount factor γ
-    mu: float = 0.005                      # soft-update rate of the target networks (authors: 0.005)
-    lr_actor: float = 1e-3                 # Adam learning rates (authors: PyTorch's default 1e-3 for all three)
-    lr_critic: float = 1e-3
-    lr_vae: float = 1e-3
-    batch_size: int = 256                  # B (authors: 100; 256 as the other rows of the table)
     critic_hidden: tuple = (64, 64)        # hidden layers of each Q_j (authors: 400, 300)
-    actor_hidden: tuple = (64, 64)         # hidden layers of the Gaussian actor (authors: 400, 300)
-    vae_hidden: tuple = (256, 256)         # hidden layers of encoder and decoder (authors, as BCQ: 750, 750)
-    vae_latent: int | None = None          # latent dimension (None: 2·|A|, as BCQ and the authors)
-    steps: int = 20_000                    # gradient steps of ``train``
-    eval_every: int = 2_500                # evaluate every this many steps (0: never)
-    log_every: int = 250                   # record training metrics every this many steps
-    normalize_states: bool = True          # standardise states with the dataset's mean and std
-    reward_scale: float = 1.0              # rewards are multiplied by this inside the critics
 
     PRESETS = {"cpu": {}, "paper": dict(critic_hidden=(400, 300), actor_hidden=(400, 300), vae_hidden=(750, 750),
                                         batch_size=100, steps=200_000, warmstart_steps=20_000,
                                         lr_alpha=1e-3)}
 
-    @classmethod
-    def preset(cls, name: str = "cpu", **overrides) -> "Config":
-        if name not in cls.PRESETS:
-            raise TinyOraacError(f"unknown preset {name!r}; choose one of {sorted(cls.PRESETS)}")
-        return cls(**{**cls.PRESETS[name], **overrides})
-
     def __post_init__(self):
+        super().__post_init__()
         for name, allowed in (("kernel", sorted(SIGMA)), ("q_reduce", ["min", "mean"])):
             if getattr(self, name) not in allowed:
                 raise TinyOraacError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.mmd_sigma is None:
             self.mmd_sigma = SIGMA[self.kernel]
-        for name in ("lr_actor", "lr_critic", "lr_vae", "lr_alpha", "mmd_sigma", "epsilon"):
+        for name in ("lr_alpha", "mmd_sigma", "epsilon"):
             if not getattr(self, name) > 0:
                 raise TinyOraacError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0 <= self.lam_clip <= 1 or not 0 <= self.gamma <= 1 or not 0 < self.mu <= 1:
-            raise TinyOraacError("need 0 ≤ lam_clip ≤ 1, 0 ≤ gamma ≤ 1 and 0 < mu ≤ 1")
-        for name in ("n_critics", "n_target_actions", "n_mmd", "batch_size"):
-            if int(getattr(self, name)) < 1:
-                raise TinyOraacError(f"{name} must be at least 1, got {getattr(self, name)}")
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        if not 0 <= self.lam_clip <= 1:
+            raise TinyOraacError(f"need 0 ≤ lam_clip ≤ 1, got {self.lam_clip}")
+        at_least_one(self, "n_critics", "n_target_actions", "n_mmd")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -199,40 +176,36 @@ def vae_raw_samples(vae: dict, s, rng: np.random.Generator, n: int):
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# The lifecycle, as tinyoraac.oraac: init, update, act, train
+# The agent: init, update, act
 # ---------------------------------------------------------------------------------------------------------------
-def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None) -> oraac.TrainState:
-    """Fresh networks; params {"critic": [K MLPs], "actor", "vae", "log_alpha" (1,)} in an ``oraac.TrainState``."""
+def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None) -> TrainState:
+    """Fresh networks: params {"critic": [K MLPs], "actor", "vae", "log_alpha" (1,)}."""
     if not isinstance(config, Config):
         raise TinyOraacError(f"bear.init needs a bear.Config, got {type(config).__name__}")
     rng = as_generator(rng)
-    low, high = (np.broadcast_to(np.asarray(x, F32), (A,)).copy() for x in (low, high))
     params = {"critic": [init_mlp(rng, [S + A, *config.critic_hidden, 1]) for _ in range(config.n_critics)],
               "actor": init_mlp(rng, [S, *config.actor_hidden, 2 * A]),
               "vae": init_vae(rng, S, A, config.vae_hidden, config.vae_latent),
               "log_alpha": np.array([config.log_alpha_init], F32)}
     lrs = {"critic": config.lr_critic, "actor": config.lr_actor, "vae": config.lr_vae, "log_alpha": config.lr_alpha}
-    opts = {k: Adam(params[k], lrs[k]) for k in params}
-    s_mean, s_std = np.asarray(0.0 if s_mean is None else s_mean, F32), np.asarray(1.0 if s_std is None else s_std, F32)
-    return oraac.TrainState(config, params, {k: tree_copy(params[k]) for k in ("critic", "actor")}, opts, low,
-                            high, np.broadcast_to(s_mean, (S,)).copy(), np.broadcast_to(s_std, (S,)).copy())
+    return new_state(config, params, lrs, S, A, low, high, s_mean, s_std)
 
 
-def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tuple[oraac.TrainState, dict]:
+def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[TrainState, dict]:
     """One iteration of BEAR-QL on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised s), in place."""
     cfg, p, lo, hi = state.config, state.params, state.low, state.high
     s, a, s2, d = batch["s"], batch["a"], batch["s2"], batch["d"]
     r = F32(cfg.reward_scale) * batch["r"]                                     # (B,)
     B, A, n, P = s.shape[0], a.shape[1], cfg.n_mmd, cfg.n_target_actions
     eps_vae = rng.standard_normal((B, latent_dim(p["vae"]))).astype(F32)     # 1. the behaviour model
-    metrics = {"vae_loss": adam_step(state, "vae", vae_loss, s, a, eps_vae, lo, hi)}
+    metrics = {"vae_loss": step(state, "vae", vae_loss, s, a, eps_vae, lo, hi)}
     # 2. the Q-ensemble on the soft-clipped target, p actions of the target actor at s' (outside the loss)
     s2_rep = np.repeat(s2, P, axis=0)                                          # (B·p, S)
     mu2, log_std2 = gaussian_actor(state.targets["actor"], s2_rep, cfg.log_std_min, cfg.log_std_max)
     a2 = squash(mu2 + np.exp(log_std2) * rng.standard_normal(mu2.shape).astype(F32), lo, hi)  # (B·p, A)
     q2 = q_values(state.targets["critic"], s2_rep, a2).reshape(-1, B, P)      # (K, B, p)
     y = soft_clipped_target(q2, r, d, cfg.gamma, cfg.lam_clip)                # (B,)
-    metrics["critic_loss"] = adam_step(state, "critic", critic_loss, s, a, y)
+    metrics["critic_loss"] = step(state, "critic", critic_loss, s, a, y)
     # 3. the actor under the MMD penalty, α held fixed
     eps = np.clip(rng.standard_normal((B, n, A)), -0.5, 0.5).astype(F32)      # authors' clipped noise
     b_raw = vae_raw_samples(p["vae"], s, rng, n)                               # (B, n, A)
@@ -241,10 +214,9 @@ def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tu
                                 cfg.mmd_sigma)))                               # E_s[MMD] before the actor step
     alpha = float(np.exp(p["log_alpha"][0]))
     warm = state.step < cfg.warmstart_steps
-    metrics["actor_loss"] = adam_step(state, "actor", actor_loss, p["critic"], s, eps, b_raw, alpha, cfg, lo, hi,
-                                      warm)
+    metrics["actor_loss"] = step(state, "actor", actor_loss, p["critic"], s, eps, b_raw, alpha, cfg, lo, hi, warm)
     # 4. dual gradient ascent on log α, then the clamp
-    adam_step(state, "log_alpha", dual_loss, mmd_now, cfg.epsilon)
+    step(state, "log_alpha", dual_loss, mmd_now, cfg.epsilon)
     np.clip(p["log_alpha"], cfg.log_alpha_min, cfg.log_alpha_max, out=p["log_alpha"])
     metrics.update(mmd=mmd_now, alpha=alpha, z_target_mean=float(np.mean(y)) / cfg.reward_scale)
     # 5. soft updates
@@ -254,13 +226,11 @@ def update(state: oraac.TrainState, batch: dict, rng: np.random.Generator) -> tu
     return state, metrics
 
 
-def act(state: oraac.TrainState, s, rng: np.random.Generator | None = None) -> np.ndarray:
+def act(state: TrainState, s, rng: np.random.Generator | None = None) -> np.ndarray:
     """The policy on raw states s (n, S) or (S,): tanh of the Gaussian mean (``eval_samples = 0``), or BEAR's own
     rule, the best of ``eval_samples`` sampled actions by min_j Q_j; its noise comes from ``rng`` or, if None, from a
     generator seeded by the observations, so that an evaluation is a function of its episode seeds."""
-    s = np.asarray(s, F32)
-    single = s.ndim == 1
-    s = ((s[None] if single else s) - state.s_mean) / state.s_std
+    s, single = observe(state, s)                                                  # (n, S)
     cfg, p = state.config, state.params
     mu, log_std = gaussian_actor(p["actor"], s, cfg.log_std_min, cfg.log_std_max)  # (n, A)
     if not cfg.eval_samples:
@@ -275,26 +245,9 @@ def act(state: oraac.TrainState, s, rng: np.random.Generator | None = None) -> n
     return a[0] if single else a
 
 
-def train(config: Config, dataset: dict, low=-1.0, high=1.0, evaluate=None, progress: bool = True,
-          checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False) -> dict:
-    """``oraac.train``'s contract (best-by-CVaR selection, checkpoint/resume, divergence errors), for BEAR."""
-    agent = types.SimpleNamespace(init=init, update=update, act=act)
-    return loop.train(agent, config, dataset, low, high, evaluate, progress, checkpoint_dir, checkpoint_every,
-                      resume, name="BEAR")
+def train(config: Config, dataset: dict, **kwargs) -> dict:
+    """Train BEAR on ``dataset``: ``training.loop.train(AGENT, ...)``, whose keyword arguments it takes."""
+    return loop.train(AGENT, config, dataset, **kwargs)
 
 
-def offline_config(cfg) -> Config:
-    """The ``Config`` of an ``offline.OfflineConfig``: the run's budget, γ and μ; the authors' kernel per task."""
-    from .offline import BUDGETS  # here, not at import: offline.py imports this module to register it
-    r = cfg.resolved()
-    kernel = "gaussian" if cfg.dataset.startswith("walker2d") else "laplacian"  # authors' readme: walker / hopper
-    kw = {**BUDGETS[cfg.preset]["agent"], "seed": cfg.seed, "steps": r["steps"], "eval_every": r["eval_every"],
-          "kernel": kernel, **cfg.agent}
-    return Config.preset("paper" if cfg.preset == "paper" else "cpu", **kw)
-
-
-def train_offline(cfg, dataset: dict, evaluate_fn, checkpoint_dir=None, checkpoint_every: int = 0,
-                  resume: bool = False) -> dict:
-    """The ``train`` of ``offline.register("bear", ...)``."""
-    return train(offline_config(cfg), dataset, evaluate=evaluate_fn, checkpoint_dir=checkpoint_dir,
-                 checkpoint_every=checkpoint_every, resume=resume)
+AGENT = Agent("BEAR", Config, init, update, act)

@@ -7,7 +7,8 @@ the same returns. It works for any gymnasium env (the car, the MuJoCo wrappers);
 ``info["risky"]`` (missing: never risky).
 
 ``summary(result)`` gives the numbers of the paper's tables: CVaR_0.1 and mean of the returns
-(``metrics.summarize``), mean duration (steps) and mean number of risky steps per episode.
+(``metrics.summarize``), mean duration (steps) and mean number of risky steps per episode. ``risk_histogram``
+puts the states a policy visits beside a dataset's on the risk variable (the paper's figure "medium_hist").
 """
 from __future__ import annotations
 
@@ -15,8 +16,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .metrics import summarize
-from .utils import TinyOraacError
+from ..metrics import summarize
+from ..utils import TinyOraacError
 
 
 def rollouts(envs: Sequence, policy: Callable[[np.ndarray], np.ndarray], seed: int = 0,
@@ -79,4 +80,23 @@ def summary(result: dict, alpha: float = 0.1) -> dict:
     out = summarize(result["returns"], alpha)
     out["duration"] = float(np.mean(result["lengths"]))
     out["risky_steps"] = float(np.mean(result["risky"]))
+    return out
+
+
+def risk_histogram(ds: dict, obs=None, bins: int = 60) -> dict:
+    """Histogram of the risk variable (signed: velocity, or pitch) of the dataset's next states and, given
+    rollout observations ``obs`` (n, L+1, S; NaN-padded), of the states a policy visits, on the same bins.
+    The data for the paper's figure "medium_hist"; the safe region is ``x ≤ threshold`` (|x| for pitch)."""
+    risk = ds["metadata"]["risk"]
+    index = risk["index"]
+    x_data = np.asarray(ds["next_observations"])[:, index]
+    lo, hi = np.quantile(x_data, [0.001, 0.999])
+    thr = risk["threshold"]
+    lo, hi = min(lo, -1.25 * thr) if risk["two_sided"] else min(lo, 0.75 * thr), max(hi, 1.25 * thr)
+    edges = np.linspace(lo, hi, bins + 1)
+    out = {"edges": edges, "data": np.histogram(np.clip(x_data, lo, hi), edges)[0],
+           "threshold": risk["threshold"], "two_sided": risk["two_sided"], "variable": risk.get("name", "")}
+    if obs is not None:
+        x = np.asarray(obs)[:, 1:, index].ravel()            # (n·L,) the states reached by the steps
+        out["policy"] = np.histogram(np.clip(x[np.isfinite(x)], lo, hi), edges)[0]
     return out

@@ -6,11 +6,18 @@ parameters of P agents on a new first axis (W (P, n_in, n_out), b (P, n_out)) an
 them: the same traced operations on P-times larger arrays (``benchmarks/bench_car.py`` prints the ratio).
 
 Nothing else is shared. Every agent keeps its own random generator, environment, replay buffer, checkpoints and
-history (``online.steps``, the loop of ``online.train``; ``train`` below runs one per agent in lockstep), and
-agent p's batch and random draws are the ones it would use alone. Every stacked operation computes each agent's
-slice on that agent's numbers only (matmuls per agent, elementwise ops, losses as one mean per agent whose sum's
-gradient is each agent's own gradient in its slice; Adam and Polyak averaging are elementwise). So agent p of a
-population ends with **the same parameters, bit for bit,** as when trained alone (``tests/test_population.py``).
+history (an ``online.Run`` each; ``train`` below advances them in lockstep), and agent p's batch and random draws
+are the ones it would use alone. Every stacked operation computes each agent's slice on that agent's numbers only,
+so agent p of a population ends with **the same parameters, bit for bit,** as when trained alone
+(``tests/test_population.py``). What makes the one-agent code of ``oraac.update`` and ``wcpg.update`` serve a
+stack, all of it here or named here:
+* the batch arrays are stacked, (P, B, ...); the agents' code reads B from its config and builds new axes
+  counted from the end (``[..., None]``, ``axis=-1``), so a leading P passes through;
+* the dense layers are ``lib/fused.py``'s, which multiply agent p's rows by agent p's weights (so ``nn.FUSED``
+  must be on); elementwise operations, Adam and Polyak averaging are elementwise anyway;
+* ``rng`` is a :class:`Generators`: ``rng.uniform(size=shape)`` is (P, *shape), row p drawn by agent p's generator;
+* while the update runs, ``nn.STACKED`` is set, so a loss's ``nn.mean`` is one mean per agent, (P,), and
+  ``nn.adam_step`` pulls back ones: the gradient of their sum, which is each agent's own gradient in its slice.
 
 How the agents stay usable: ``stack`` builds the population's ``TrainState`` and then points every agent's
 parameters, targets and Adam moments at *views* of its slice of the stacked arrays, so ``act``, evaluation and
@@ -20,13 +27,27 @@ checkpoints of an agent work as before while the population trains. Supported: t
 from __future__ import annotations
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 
+from .. import nn
+from ..nn import Adam, tree_leaves, tree_map
+from ..utils import TinyOraacError, TrainingInterrupted, interrupt_between_steps
 from . import online
-from .nn import Adam, tree_leaves, tree_map
-from .utils import TinyOraacError, TrainingInterrupted, interrupt_between_steps
+
+
+class Generators:
+    """P generators drawing as one: ``uniform(size=shape)`` and ``standard_normal(shape)`` are (P, *shape), row p
+    drawn by generator p, the numbers agent p draws alone. What ``rng`` is inside a population's update."""
+
+    def __init__(self, generators):
+        self.generators = list(generators)
+
+    def uniform(self, size):
+        return np.stack([g.uniform(size=size) for g in self.generators])
+
+    def standard_normal(self, size):
+        return np.stack([g.standard_normal(size) for g in self.generators])
 
 
 class AgentAdam:
@@ -62,6 +83,8 @@ def stack(states: list):
     if not states:
         raise TinyOraacError("a population needs at least one agent")
     first = states[0]
+    if not nn.FUSED:
+        raise TinyOraacError("populations need nn.FUSED (the fused dense layer multiplies each agent's own rows)")
     if first.config.use_vae:
         raise TinyOraacError("populations train agents without a VAE (RAAC, D4PG, WCPG); train O-RAAC alone")
     _same_but_seed([st.config for st in states], "agents")
@@ -88,13 +111,17 @@ def stack(states: list):
     return pop
 
 
-def update(module, pop, states: list, batches: list[dict], rngs: list) -> list[dict]:
-    """One ``module.update`` for all agents: agent p's batch ``batches[p]`` and generator ``rngs[p]``; returns
+def update(agent, pop, states: list, batches: list[dict], rngs: list) -> list[dict]:
+    """One ``agent.update`` for all agents: agent p's batch ``batches[p]`` and generator ``rngs[p]``; returns
     each agent's metrics (floats), and sets each agent's step to the population's."""
     if any(st.step != pop.step for st in states):
         raise TinyOraacError("an agent of the population was updated on its own; they must move together")
     batch = {k: np.stack([b[k] for b in batches]) for k in batches[0]}                 # (P, B, ...) each
-    _, metrics = module.update(pop, batch, list(rngs))
+    nn.STACKED = True
+    try:
+        _, metrics = agent.update(pop, batch, Generators(rngs))
+    finally:
+        nn.STACKED = False
     for st in states:
         st.step = pop.step
     return [{k: float(v[p]) for k, v in metrics.items()} for p in range(len(states))]
@@ -113,42 +140,31 @@ def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progr
     if P == 0:
         raise TinyOraacError("give at least one config")
     _same_but_seed(configs, "runs")
-    module = online.ALGOS[configs[0].algo][0]
     descs, dirs = descs or [None] * P, checkpoint_dirs or [None] * P
-    seen = SimpleNamespace(requested=False)   # Ctrl-C as the runs see it: set between rounds, so all stop together
-    with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c:
-        runs = [online.steps(c, make_env, s_mean, s_std, evaluate, progress and p == 0, descs[p], dirs[p],
-                             checkpoint_every, resume, prefix, seen) for p, c in enumerate(configs)]
-        requests, histories = _advance(runs, [None] * P)
-        pop = None
-        while requests:                        # requests[p] = (state, batch, rng) of run p
-            states, batches, rngs = zip(*requests)
-            if pop is None:
-                pop = stack(list(states))
-            try:
-                metrics = update(module, pop, states, batches, rngs)
-            except FloatingPointError as e:
-                for run in runs[1:]:
-                    run.close()
-                runs[0].throw(FloatingPointError(f"{e} (in a population of {P} runs)"))  # a DivergenceError
-            seen.requested = ctrl_c.requested
-            requests, histories = _advance(runs, metrics)
-    return histories
-
-
-def _advance(runs, sent):
-    """Send each run its value (metrics, or None to start it); returns ([requests], None), or (None, [histories])
-    when all have ended."""
-    requests, histories, stop = [], [], None
-    for run, value in zip(runs, sent):
-        try:
-            requests.append(run.send(value))
-        except StopIteration as done:
-            histories.append(done.value)
-        except TrainingInterrupted as e:       # the others stop at the same step: let them save too
-            stop = stop or e
-    if stop is not None:
-        raise stop
-    if requests and histories:
-        raise TinyOraacError("the runs of a population fell out of step (their update schedules differ)")
-    return (requests, None) if requests else (None, histories)
+    runs = [online.Run(c, make_env, s_mean, s_std, evaluate=evaluate, progress=progress and p == 0, desc=descs[p],
+                       checkpoint_dir=dirs[p], checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
+            for p, c in enumerate(configs)]
+    if len({run.t0 for run in runs}) > 1:
+        raise TinyOraacError("the runs of a population were saved at different steps; resume them one by one")
+    pop, agent = stack([run.state for run in runs]), runs[0].agent
+    with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c, runs[0].bar:
+        for t in runs[0].steps():
+            stop = ctrl_c.requested                 # read once: every run saves and stops at the same step
+            for run in runs:
+                run.begin(t, stop)
+            if stop:
+                raise TrainingInterrupted(t, dirs[0])
+            due = {run.interact(t) for run in runs}
+            if len(due) > 1:
+                raise TinyOraacError("the runs of a population fell out of step (their update schedules differ)")
+            for _ in range(due.pop()):
+                try:
+                    metrics = update(agent, pop, [run.state for run in runs], [run.sample() for run in runs],
+                                     [run.rng for run in runs])
+                except FloatingPointError as e:
+                    raise runs[0].diverged(f"{e} (in a population of {P} runs)") from None
+                for run, m in zip(runs, metrics):
+                    run.record(m)
+            for run in runs:
+                run.end(t)
+    return [run.finish() for run in runs]

@@ -1,0 +1,240 @@
+"""The paper's Table 2 (Section 5.1, off-policy car), RAAC vs D4PG vs WCPG.
+
+Trains each algorithm on several seeds with ``training.online.train`` (all seeds of an algorithm as one
+``training.population``, in a worker process of its own: one update for all seeds, each seed's numbers bit for
+bit those of a run alone), evaluates every final (deterministic) policy on ``eval_episodes`` episodes with
+``training.evaluate``, and prints CVaR_0.1, Mean, Risky Steps and Total Steps as mean (std) over seeds beside
+the paper's. Writes ``OUT/results.json`` and three figures;
+``trace_every`` > 0 also records, every that many environment steps, each run's policy a(x = 1, v) and its greedy
+episode (``trace``), and plots them against training time (``policy_trace.png``). The command is
+``python -m tinyoraac.car`` (``tinyoraac/car.py``).
+
+Columns, as in the paper (see ``envs/car.py`` for the conventions that reproduce them): CVaR_0.1 and Mean of the
+undiscounted episode return; Risky Steps = time points of the trajectory s_0..s_T with v > 1; Total Steps =
+time points s_0..s_T, i.e. T + 1 for an episode of T steps (full throttle: 13 and 24).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import json
+import multiprocessing as mp
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import distortions
+from ..envs import car as car_env
+from ..lib import process
+from ..metrics import mean_std
+from ..training import evaluate, online, population
+from ..utils import Progress, TinyOraacError, write_json
+
+NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
+METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
+S_MEAN = np.array([1.25, 1.0], np.float32)   # fixed state scales: (x − 1.25)/1.25 and (v − 1)/0.1, so that the
+S_STD = np.array([1.25, 0.1], np.float32)    # networks resolve the speed limit v = 1 (a fine within 0.05 of it)
+TAU = np.linspace(0.005, 0.995, 100, dtype=np.float32)  # levels of the quantile-function figure
+TRACE_X, TRACE_V = 1.0, np.linspace(0.0, 1.6, 17)       # the policy trace records a(x = 1, v) on this v grid
+
+# How the three agents are trained on the car (docs/car.md, "The training recipe"). The paper leaves all of it
+# open; each choice removes one obstacle measured in docs/car.md:
+RECIPE = dict(
+    warmup_mode="prefix",   # every warm-up episode, and half the later ones, start with ``drive_to_random_speed``
+    prefix_prob=0.5,
+    explore_len=40,         # ... and end 40 steps after it: many short episodes, every speed covered
+    n_step=20,              # 20-step returns along the agent's own actions (1-step TD smears the fines' tail)
+    actor_delay=6000,       # critic first: it learns the initial, coasting policy (a ≡ 0) before the actor moves
+    lr_actor=1e-4,          # the paper's actor rate (Appendix, Hyperparameters)
+    mu=0.05,                # a faster target network: the goal's value reaches the start in ~20 hops
+    noise=0.05,             # the agent's exploration noise, small so that its n-step returns are near on-policy
+    batch_size=64,
+    updates_per_step=2,     # two updates per environment step: the critic keeps up with the actor once it moves
+)
+
+
+def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    """The exploratory prefix of a training episode: from rest, hold a throttle c ~ U[0.3, 1] until a speed
+    u ~ U[0, 1.5], i.e. for k = ⌊u/(c Δt)⌋ steps; then the agent drives. Episodes thus hand over to the agent at
+    every speed on both sides of the limit, reached by driving (the environment still starts at rest)."""
+    c, u = rng.uniform(0.3, 1.0), rng.uniform(0.0, 1.5)
+    return np.array([c], np.float32), int(u / (c * car_env.DT))
+
+
+@dataclass
+class CarConfig:
+    """The car experiment: which runs, how long, how evaluated. Agent hyperparameters live in ``online``."""
+    algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of online.ALGOS)
+    seeds: tuple = (0, 1, 2)                    # training seeds (the paper's 5: --seeds 0 1 2 3 4, ~12 minutes)
+    distortion: str = "cvar:0.1"                # RAAC's risk distortion (spec, file.py:fn or module:fn)
+    env_steps: int = 16000                      # environment interactions per run, warm-up included
+    warmup: int = 1000                          # warm-up steps: no updates yet (prefix, then the initial actor)
+    eval_episodes: int = 200                    # evaluation episodes per final policy (paper: 1000 steps)
+    workers: int = 3                            # parallel worker processes (one BLAS thread each), one per job
+    population: int = 0                         # seeds trained together as one population (0: all of an algorithm)
+    out: str = "runs/car"                       # output folder for results.json and the figures
+    online: dict = field(default_factory=dict)  # overrides of online.OnlineConfig fields (e.g. {"noise": 0.3})
+    checkpoint_every: int = 1000                # save each run every this many steps in OUT/checkpoints (0: never)
+    resume: bool = False                        # continue the runs saved in OUT/checkpoints (same settings)
+    trace_every: int = 0                        # every this many steps record the policy (``trace``; 0: never)
+
+    QUICK = dict(seeds=(0,), env_steps=400, warmup=200, eval_episodes=20)
+
+    def __post_init__(self):
+        self.distortion = distortions.get(self.distortion)  # parsed and checked once, here (fails early)
+
+    def run_config(self, algo: str, seed: int) -> online.OnlineConfig:
+        """The OnlineConfig of one (algorithm, seed) run."""
+        return online.OnlineConfig(algo=algo, seed=int(seed), env_steps=self.env_steps, warmup=self.warmup,
+                                   warmup_low=0.0, warmup_high=1.0, distortion=self.distortion,
+                                   **{**RECIPE, "eval_every": self.trace_every, **self.online})
+
+    def check(self) -> None:
+        bad = [a for a in self.algos if a not in online.ALGOS]
+        if bad or not self.algos:
+            raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(online.ALGOS)}")
+        if not self.seeds:
+            raise TinyOraacError("give at least one seed")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise TinyOraacError(f"each seed once, please: got {list(self.seeds)}")
+        if self.population < 0:
+            raise TinyOraacError(f"population must be ≥ 0 (0: all seeds of an algorithm together), "
+                                 f"got {self.population}")
+        self.run_config(self.algos[0], self.seeds[0])  # validates the online fields
+
+
+def trace(act) -> dict:
+    """How a policy looks during training (``--trace-every``): a(x = 1, v) on ``TRACE_V`` and one greedy episode
+    from rest (the dynamics are deterministic, so its steps and risky steps are the policy's; Table 2's counts)."""
+    res = evaluate.evaluate(car_env.make, act, 1, seed=0)
+    grid = np.stack([np.full_like(TRACE_V, TRACE_X), TRACE_V], -1).astype(np.float32)      # (n_v, 2)
+    return {"policy": [round(float(a), 4) for a in np.asarray(act(grid)).reshape(-1)],
+            "total_steps": int(res["lengths"][0]) + 1, "risky_steps": int(res["risky"][0]),
+            "return": float(res["returns"][0]), "reached": bool(res["terminated"][0])}
+
+
+def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[dict]:
+    """Train one algorithm on ``seeds`` (several: as one ``population``, the same numbers as one by one, faster),
+    evaluate each final policy; one ``_evaluate_run`` result per seed, plain data (it crosses process boundaries)."""
+    rcs = [cfg.run_config(algo, s) for s in seeds]
+    t0 = time.time()
+    dirs = [Path(cfg.out) / "checkpoints" / f"{algo}-seed{s}" if cfg.checkpoint_every else None for s in seeds]
+    kw = dict(checkpoint_every=cfg.checkpoint_every, resume=cfg.resume, prefix=drive_to_random_speed,
+              evaluate=trace if cfg.trace_every else None)
+    if len(seeds) == 1:
+        hists = [online.train(rcs[0], car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dir=dirs[0],
+                              desc=f"{NAMES[algo]} seed {seeds[0]}", **kw)]
+    else:
+        hists = population.train(rcs, car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dirs=dirs,
+                                 descs=[f"{NAMES[algo]} seeds {', '.join(map(str, seeds))}"] * len(seeds), **kw)
+    train_s = time.time() - t0
+    return [_evaluate_run(cfg, algo, seed, rc, hist, train_s) for seed, rc, hist in zip(seeds, rcs, hists)]
+
+
+def _evaluate_run(cfg: CarConfig, algo: str, seed: int, rc, hist: dict, train_s: float) -> dict:
+    """The evaluation of one trained run: Table 2's columns, returns, quantiles, trajectory and trace."""
+    pi = online.act_fn(hist)
+    res = evaluate.evaluate(car_env.make, pi, cfg.eval_episodes, seed=1_000_000 + 10_000 * int(seed),
+                            record=True, gamma=rc.gamma)
+    s0 = np.zeros((1, 2), np.float32)
+    z = online.quantile_fn(hist)(s0, pi(s0), TAU[None])[0]                          # (N,)
+    L = int(res["lengths"][0])                  # the dynamics are deterministic: every episode drives the same path
+    per_seed = {"seed": int(seed), **_metrics(res), "train_seconds": round(train_s, 1),
+                "updates": hist["state"].step}
+    return {"algo": algo, "seed": int(seed), "per_seed": per_seed, "returns": res["returns"],
+            "discounted": res["discounted"], "quantiles": z, "obs": res["obs"][0, :L + 1],
+            "actions": res["actions"][0, :L], "trace": hist["evals"]}
+
+
+def _metrics(res: dict) -> dict:
+    """The four columns of Table 2 from a rollouts result (means over evaluation episodes)."""
+    s = evaluate.summary(res)
+    return {"cvar_0.1": s["cvar_0.1"], "mean": s["mean"], "risky_steps": s["risky_steps"],
+            "total_steps": s["duration"] + 1.0}
+
+
+def jobs_of(cfg: CarConfig) -> list[tuple[str, tuple]]:
+    """The worker jobs: (algorithm, seeds), each a population of up to ``cfg.population`` seeds (0: all)."""
+    k = cfg.population or len(cfg.seeds)
+    return [(a, tuple(cfg.seeds[i:i + k])) for a in cfg.algos for i in range(0, len(cfg.seeds), k)]
+
+
+def run(cfg: CarConfig, progress: bool = True) -> dict:
+    """All runs of ``cfg`` (in ``cfg.workers`` processes); returns {"config", "algorithms", "runs"}."""
+    cfg.check()
+    jobs = jobs_of(cfg)
+    t0, done = time.time(), []
+    if cfg.workers <= 1 or len(jobs) == 1:
+        for a, seeds in jobs:
+            done.extend(run_group(cfg, a, seeds, progress=progress))
+    else:
+        n_runs = len(cfg.algos) * len(cfg.seeds)
+        process.one_blas_thread()  # inherited by the spawned workers before they import NumPy
+        with Progress(n_runs, f"car: {n_runs} runs in {len(jobs)} jobs on {cfg.workers} workers",
+                      enabled=progress) as bar, \
+                cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn"),
+                                       initializer=process.keep_freed_memory) as pool:
+            futures = [pool.submit(run_group, cfg, a, seeds) for a, seeds in jobs]
+            for f in cf.as_completed(futures):
+                rs = f.result()
+                done.extend(rs)
+                bar.update(len(rs), last=f"{NAMES[rs[0]['algo']]}/{','.join(str(r['seed']) for r in rs)}",
+                           cvar=float(np.mean([r["per_seed"]["cvar_0.1"] for r in rs])))
+    done.sort(key=lambda r: (cfg.algos.index(r["algo"]), cfg.seeds.index(r["seed"])))
+    algorithms = {}
+    for a in cfg.algos:
+        rows = [r["per_seed"] for r in done if r["algo"] == a]
+        algorithms[NAMES[a]] = {"per_seed": rows, "summary": {m: mean_std([x[m] for x in rows]) for m in METRICS}}
+    config = {**dataclasses.asdict(cfg), "distortion": distortions.label(cfg.distortion)}
+    config["online_defaults"] = cfg.run_config(cfg.algos[0], cfg.seeds[0]).to_dict()
+    return {"config": config, "algorithms": algorithms, "runs": done, "seconds": time.time() - t0}
+
+
+def paper_table() -> dict:
+    """Table 2 of the paper: {algo: {metric: [mean, std]}}."""
+    text = (Path(__file__).parent / "paper_tables.json").read_text()
+    return json.loads(text)["table2_car_offpolicy"]
+
+
+def format_table(algorithms: dict) -> str:
+    """Our mean (std) over seeds beside the paper's, one row per algorithm."""
+    paper = paper_table()
+    cells = {name: [(f"{e['summary'][m]['mean']:.1f} ({e['summary'][m]['std']:.1f})",
+                     (lambda p: f"{p[0]:g} ({p[1]:g})" if p else "-")(paper.get(name, {}).get(m)))
+                    for m in METRICS] for name, e in algorithms.items()}
+    w = max([len(o) for row in cells.values() for o, _ in row] + [8])          # width of "ours"
+    head = f"{'':6s}" + "".join(f" | {t:^{w + 12}s}" for t in ("CVaR_0.1", "Mean", "Risky Steps", "Total Steps"))
+    lines = [head, f"{'':6s}" + f" | {'ours':>{w}s} {'paper':>11s}" * 4, "-" * len(head)]
+    for name, row in cells.items():
+        lines.append(f"{name:6s}" + "".join(f" | {o:>{w}s} {p:>11s}" for o, p in row))
+    return "\n".join(lines)
+
+
+def save(results: dict, out: str | Path) -> list[Path]:
+    """results.json and the three figures (four with traces) into ``out``; returns the paths written."""
+    from .. import plots  # matplotlib only here
+    out = Path(out)
+    runs, names = results["runs"], list(results["algorithms"])
+    by = {n: [r for r in runs if NAMES[r["algo"]] == n] for n in names}
+    traces = {n: {str(r["seed"]): r["trace"] for r in by[n]} for n in names if any(r["trace"] for r in by[n])}
+    doc = {k: results[k] for k in ("config", "algorithms", "seconds")}
+    if traces:   # {"x", "v" (the grid), "algorithms": {name: {seed: [{env_step, policy, total_steps, ...}]}}}
+        doc["traces"] = {"x": TRACE_X, "v": TRACE_V.tolist(), "algorithms": traces}
+    write_json(out / "results.json", doc)
+    figs = {"car_trajs.png": plots.trajectories({n: [(r["obs"], r["actions"]) for r in by[n]] for n in names}),
+            "returns.png": plots.return_histograms({n: np.concatenate([r["returns"] for r in by[n]])
+                                                    for n in names}),
+            "quantiles.png": plots.quantile_functions(
+                {n: {"tau": TAU, "learned": np.stack([r["quantiles"] for r in by[n]]),
+                     "empirical": np.stack([r["discounted"] for r in by[n]]), "gaussian": n == "WCPG"}
+                 for n in names})}
+    if traces:
+        figs["policy_trace.png"] = plots.policy_trace(traces, TRACE_V, TRACE_X)
+    paths = [out / "results.json"]
+    for fname, fig in figs.items():
+        fig.savefig(out / fname, dpi=110, bbox_inches="tight")
+        plots.close(fig)
+        paths.append(out / fname)
+    return paths

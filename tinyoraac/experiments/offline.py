@@ -1,0 +1,149 @@
+"""One offline MuJoCo run of Section 5.2: train on a dataset, select a checkpoint, evaluate, write results.
+
+The command is ``python -m tinyoraac.offline`` (``tinyoraac/offline.py``).
+
+The evaluation protocol (Appendix "MuJoCo"), stated once here and tested in ``tests/test_offline.py``:
+  * every ``eval_every`` gradient steps the deterministic policy runs ``eval_episodes`` (20) episodes of the
+    stochastic-reward environment, batched (``evaluate.rollouts``: one policy call per time step for all of
+    them), on the same episode seeds at every checkpoint, so that checkpoints are compared on equal terms;
+  * like the paper, the checkpoint with the best CVaR_0.1 of those 20 episodes is **selected**;
+  * the selected and the **final** policies are then evaluated on ``final_episodes`` (100) *fresh* episodes
+    (other seeds: the selection's luck does not carry into the reported numbers), so the reader sees what
+    the selection adds;
+  * metrics: CVaR_0.1 (empirical Acerbi, ``metrics.cvar``: defined for any number of episodes), mean return,
+    duration (steps per episode), risky steps per episode and the fraction of risky steps.
+
+The algorithms, their agents and their configs are ``experiments/algorithms.py`` (an open registry, ``register``).
+The run writes ``OUT/results.json`` (config, history, metrics), ``OUT/selected.npz`` and ``OUT/final.npz``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .. import data, distortions, nn
+from ..envs.mujoco import dataset_spec, make_env
+from ..training import checkpoint, evaluate, loop
+from ..training.evaluate import risk_histogram
+from ..utils import TinyOraacError, write_json
+from .algorithms import ALGORITHMS, BUDGETS, label, register  # noqa: F401  (register: for other files' algorithms)
+
+EVAL_SEED, FINAL_SEED = 100_000, 200_000   # episode seeds: training-time evaluations / final evaluations
+
+
+@dataclass
+class OfflineConfig:
+    """One (dataset, algorithm, seed) run. ``None`` fields take the per-dataset default of ``defaults``."""
+    dataset: str = "hopper-medium"         # dataset name (python -m tinyoraac.data list)
+    algo: str = "oraac"                    # algorithm (see ALGORITHMS)
+    distortion: str = "cvar:0.1"           # risk distortion of oraac / raac (any spec, or file.py:function)
+    seed: int = 0                          # seed of training and evaluation
+    preset: str = "cpu"                    # network sizes: "cpu" (minutes) or "paper" (Appendix, hours)
+    steps: int | None = None               # gradient steps (None: the preset's budget)
+    eval_every: int | None = None          # gradient steps between evaluations (None: steps / 20)
+    eval_episodes: int = 20                # episodes per training-time evaluation (paper: 20)
+    final_episodes: int = 100              # episodes of the final evaluation (paper: 100)
+    lam: float | None = None               # λ (None: paper's, 0.5 for halfcheetah-medium, else 0.25)
+    data_size: int = data.DEFAULT_SIZE     # transitions of the dataset
+    data_seed: int = 0                     # seed the dataset was made with
+    agent: dict = field(default_factory=dict)  # further overrides of the agent's Config, e.g. {"gamma": 0.9}
+
+    def __post_init__(self):
+        dataset_spec(self.dataset)  # raises with the list of names
+        self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
+        if self.algo not in ALGORITHMS:
+            raise TinyOraacError(f"unknown algorithm {self.algo!r}; choose one of {sorted(ALGORITHMS)}")
+        if self.preset not in BUDGETS:
+            raise TinyOraacError(f"unknown preset {self.preset!r}; choose one of {sorted(BUDGETS)}")
+        if self.eval_episodes < 1 or self.final_episodes < 1:
+            raise TinyOraacError("eval_episodes and final_episodes must be at least 1")
+        if ALGORITHMS[self.algo].config:  # every agent setting, before any data is made
+            try:
+                self.agent_config()
+            except TypeError as e:
+                raise TinyOraacError(f"a setting in {sorted(self.agent)} is not one of {self.algo}'s: {e}") from None
+
+    @property
+    def default_lam(self) -> float:
+        """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25."""
+        return 0.5 if self.dataset == "halfcheetah-medium" else 0.25
+
+    def resolved(self) -> dict:
+        """Every setting of the run, with the defaults filled in (what results.json records)."""
+        steps = self.steps or BUDGETS[self.preset]["steps"]
+        lam = self.lam if self.lam is not None else self.default_lam
+        return {**dataclasses.asdict(self), "distortion": distortions.label(self.distortion), "steps": steps,
+                "lam": lam, "eval_every": self.eval_every or max(1, steps // 20)}
+
+    def agent_config(self):
+        """The config of this run's agent (``experiments/algorithms.py``): sizes, budget, variant, overrides."""
+        return ALGORITHMS[self.algo].config(self)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Evaluation
+# ---------------------------------------------------------------------------------------------------------------
+def evaluate_policy(dataset: str, act: Callable, episodes: int, seed: int, record: bool = False) -> dict:
+    """Batched episodes of the dataset's stochastic-reward env; the metrics of the protocol (and the rollouts)."""
+    res = evaluate.evaluate(lambda: make_env(dataset), act, episodes=episodes, seed=seed, record=record)
+    out = evaluate.summary(res)
+    out["risky_fraction"] = float(res["risky"].sum() / max(res["lengths"].sum(), 1))
+    return (out, res) if record else out
+
+
+def run(cfg: OfflineConfig, out: str | Path | None = None, dataset: dict | None = None,
+        checkpoint_every: int = 1000, resume: str | bool = "auto") -> dict:
+    """Train, select, evaluate; write ``out/results.json`` and parameters if ``out`` is given. Returns results.
+
+    With ``out``, the settings go to ``out/run.json`` and the training state to ``out/checkpoint.npz`` every
+    ``checkpoint_every`` steps (and on Ctrl-C). A folder holding a checkpoint of the same settings continues
+    from it with identical results; with ``resume="auto"`` a checkpoint of other settings is replaced (with a
+    message), with ``resume=True`` it is an error.
+    """
+    t0 = time.time()
+    ds = dataset if dataset is not None else data.load(cfg.dataset, size=cfg.data_size, seed=cfg.data_seed)
+    algo = ALGORITHMS[cfg.algo]
+    results = {"config": cfg.resolved(), "label": label(cfg), "dataset": {k: ds["metadata"].get(k) for k in
+                                                                          ("name", "env_id", "risk", "size")}}
+    if algo.agent is None:  # the behaviour policy: the dataset's own estimate
+        est = data.behavior_estimate(ds, np.random.default_rng(cfg.seed))
+        horizon = ds["metadata"]["horizon"]
+        results["selected"] = results["final"] = {"cvar_0.1": est["cvar_0.1"]["mean"], "mean": est["mean"]["mean"],
+                                                  "duration": float(horizon), "estimate": est}
+    else:
+        def evaluate_fn(act_fn):
+            return evaluate_policy(cfg.dataset, act_fn, cfg.eval_episodes, EVAL_SEED + 1000 * cfg.seed)
+        if out is not None:
+            write_json(Path(out) / "run.json", cfg.resolved())
+        agent_cfg = cfg.agent_config()
+        kw = dict(evaluate=evaluate_fn, name=algo.label, checkpoint_dir=out,
+                  checkpoint_every=checkpoint_every if out is not None else 0)
+        try:
+            history = loop.train(algo.agent, agent_cfg, ds, resume=bool(resume) and out is not None, **kw)
+        except checkpoint.CheckpointMismatch as e:
+            if resume != "auto":
+                raise
+            print(f"tinyoraac: {e}; starting this run afresh", file=sys.stderr)
+            history = loop.train(algo.agent, agent_cfg, ds, resume=False, **kw)
+        state, best = history["state"], history["best"]
+        final_seed = FINAL_SEED + 1000 * cfg.seed
+        results["final"] = evaluate_policy(cfg.dataset, lambda s: algo.agent.act(state, s), cfg.final_episodes, final_seed)
+        selected = dataclasses.replace(state, params=best["params"]) if best else state
+        results["selected"], rollouts = evaluate_policy(cfg.dataset, lambda s: algo.agent.act(selected, s),
+                                                        cfg.final_episodes, final_seed, record=True)
+        results["risk_histogram"] = risk_histogram(ds, rollouts["obs"])
+        results["selected"]["step"] = best["step"] if best else state.step
+        results["evals"], results["log"] = history["evals"], history["log"]
+        if out is not None:
+            for name, st in (("final", state), ("selected", selected)):
+                nn.save(Path(out) / f"{name}.npz", {"params": st.params, "s_mean": st.s_mean, "s_std": st.s_std})
+    results["runtime_s"] = time.time() - t0
+    if out is not None:
+        write_json(Path(out) / "results.json", results)
+    return results

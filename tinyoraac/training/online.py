@@ -1,0 +1,295 @@
+"""The off-policy setting of Section 5.1 ("without the offline layer"): an online loop shared by three agents.
+
+    RAAC  IQN critic, actor maximising CVaR_0.1 of Z (any distortion), no VAE     oraac.Config.preset(algo="raac")
+    D4PG  RAAC with the neutral distortion: IQN critic, mean actor                   (Barth-Maron et al. 2018)
+    WCPG  Gaussian critic (mean and second moment), actor on the Gaussian CVaR_0.1  wcpg.Config.preset(algo="wcpg")
+
+The loop (as in DDPG / TD3): ``warmup`` steps of exploratory actions fill the replay buffer, then at every
+environment step the agent acts (its deterministic policy plus Gaussian noise σ, clipped to the action box),
+the transition (s, a, r, s', d) is stored, with d = 1 only when the episode *terminated* (a truncated episode
+is bootstrapped), and ``updates_per_step`` updates run on uniform minibatches of the buffer. Warm-up actions
+are either i.i.d. uniform (``warmup_mode="uniform"``) or one uniform draw per episode held constant
+(``"constant"``, plus the noise): temporally correlated, so that a car reaches every speed, the risky ones too.
+With ``warmup_mode="prefix"`` every warm-up episode, and each later one with probability ``prefix_prob``,
+starts with an exploratory *prefix*: one action held for a number of steps, both drawn by ``prefix(rng)`` (an
+argument of ``train``; by default a uniform action for U{0..prefix_steps} steps); then the agent drives (during
+the warm-up, the initial actor). ``explore_len`` ends training episodes that many steps after the prefix
+(truncated, so bootstrapped). ``n_step`` > 1 replaces the 1-step target by the n-step return along the agent's
+own actions: Σ_{k<m} γ^k r_{t+k} + γ^m Z'(s_{t+m}, π'(s_{t+m})), where m ≤ n stops at the episode's end and
+before the first prefix or warm-up action after t (the first action a_t may be any: it is the one Z(s, a)
+is about). The agent's Gaussian noise is not corrected for (as in D4PG's n-step returns).
+
+Choices the paper does not specify, and why (each is a field of ``OnlineConfig``):
+* ``kappa = 0.01`` in *scaled* reward units (1 reward unit with ``reward_scale = 0.01``). The quantile Huber
+  loss is quadratic for |δ| < κ, where it fits *expectiles*, not quantiles; with κ = 1 (= 100 reward units)
+  every TD error of the car is in that regime and the learned distribution collapses towards its mean: the
+  fines' tail, the one thing RAAC needs, disappears (on a 10-step chain of Bernoulli fines the learned
+  quantiles span 26 instead of 96 reward units at κ = 1, and match the true ones at κ = 0.01).
+* ``actor_zero_init``: the actor's output layer starts at zero, so the first policy coasts (a ≡ 0);
+* the warm-up. The defaults here (one random throttle per episode, 1-step targets) are the loop's plain form;
+  the car's experiment uses exploratory prefixes, 20-step returns and a frozen actor at first
+  (``tinyoraac.experiments.car.RECIPE``, explained in ``docs/car.md``).
+
+``train(config, make_env) -> history`` is the whole experiment for one agent and one seed; all randomness
+comes from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The loop is a
+:class:`Run` advanced one environment step at a time, by ``train`` for one run and by ``population.train`` for
+several seeds in lockstep.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import distortions, oraac
+from ..baselines import wcpg
+from ..nn import F32, check_finite
+from ..utils import DivergenceError, Progress, TinyOraacError, TrainingInterrupted, interrupt_between_steps
+from . import checkpoint
+from .replay import ReplayBuffer
+
+# name -> (agent, its preset algo)
+ALGOS = {"raac": (oraac.AGENT, "raac"), "d4pg": (oraac.AGENT, "raac"), "wcpg": (wcpg.AGENT, "wcpg")}
+
+
+@dataclass
+class OnlineConfig:
+    """One online run. Defaults are the car's (Appendix "Architectures": embeddings 64, actor 64-64)."""
+    algo: str = "raac"                  # agent: "raac", "d4pg" or "wcpg"
+    seed: int = 0                       # seed of the run's one random generator
+    env_steps: int = 6000               # environment interactions, warm-up included
+    warmup: int = 1000                  # first steps: exploratory (warm-up) actions instead of the actor's
+    learning_starts: int | None = None  # first environment step with updates (None: = warmup)
+    warmup_mode: str = "constant"       # "constant": one uniform action per episode; "uniform": i.i.d. per step;
+    #                                     "prefix": a held action for some steps, then the agent (see above)
+    prefix_prob: float = 0.0            # after the warm-up, the probability that an episode starts with a prefix
+    prefix_steps: int = 30              # the default prefix's longest length (train's ``prefix`` replaces it)
+    explore_len: int = 0                # training episodes end this many steps after their prefix (0: never)
+    n_step: int = 1                     # n of the n-step returns (1: the paper's 1-step target)
+    warmup_low: float | None = None     # warm-up actions are drawn from [warmup_low, warmup_high] (None: bounds)
+    warmup_high: float | None = None
+    noise: float = 0.2                  # σ of the Gaussian exploration noise (in action units)
+    actor_zero_init: bool = True        # start the actor at the centre of the action box (output layer zeroed)
+    updates_per_step: int = 1           # gradient updates per environment step after the warm-up
+    actor_delay: int = 0                # the actor is frozen (learning rate 0) for the first this many updates
+    actor_every: int = 1                # the actor steps on every this-many-th update (TD3's policy delay; 1: all)
+    buffer_size: int = 100_000          # replay buffer capacity (oldest transitions are overwritten)
+    distortion: object = "cvar:0.1"     # RAAC's risk distortion (any spec of tinyoraac.distortions)
+    alpha: float = 0.1                  # WCPG's CVaR level
+    gamma: float = 0.99                 # discount γ
+    reward_scale: float = 0.01          # rewards are multiplied by this inside the critics
+    batch_size: int = 64                # B, transitions per update
+    n_quantiles: int = 16               # N = N', quantile levels of the IQN loss (RAAC, D4PG)
+    n_actor_quantiles: int = 8          # K, distorted levels of the actor loss (paper: 8)
+    kappa: float = 0.01                 # κ of the Huber loss in scaled reward units (0.01 = 1 reward unit)
+    critic_width: int = 64              # d, the critic's embedding width (WCPG: hidden width of Q and M)
+    critic_merge: int | None = None     # n, the width of m_sa, ψ_τ and their product (RAAC, D4PG; None: d)
+    actor_hidden: tuple = (64, 64)      # hidden layers of the actor
+    lr_actor: float = 1e-3              # Adam learning rate of the actor
+    lr_critic: float = 1e-3             # Adam learning rate of the critic(s)
+    mu: float = 0.005                   # soft-update rate of the target networks
+    log_every: int = 250                # record training losses every this many updates
+    eval_every: int = 0                 # call ``evaluate`` every this many environment steps (0: never)
+
+    def __post_init__(self):
+        if self.algo not in ALGOS:
+            raise TinyOraacError(f"unknown algorithm {self.algo!r}; choose one of {sorted(ALGOS)}")
+        if self.warmup_mode not in ("constant", "uniform", "prefix"):
+            raise TinyOraacError(f"warmup_mode must be 'constant', 'uniform' or 'prefix', got {self.warmup_mode!r}")
+        if self.n_step < 1 or self.explore_len < 0 or self.prefix_steps < 0 or not 0 <= self.prefix_prob <= 1:
+            raise TinyOraacError(f"need n_step ≥ 1, explore_len ≥ 0, prefix_steps ≥ 0 and 0 ≤ prefix_prob ≤ 1, got "
+                                 f"n_step={self.n_step}, explore_len={self.explore_len}, "
+                                 f"prefix_steps={self.prefix_steps}, prefix_prob={self.prefix_prob}")
+        if not 0 <= self.warmup < self.env_steps:
+            raise TinyOraacError(f"need 0 ≤ warmup < env_steps, got warmup={self.warmup}, "
+                                 f"env_steps={self.env_steps}")
+        if self.batch_size > self.buffer_size:
+            raise TinyOraacError("batch_size cannot exceed buffer_size")
+        self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
+
+    def agent_config(self):
+        """The agent's own Config (oraac.Config for RAAC/D4PG, wcpg.Config for WCPG)."""
+        agent, preset = ALGOS[self.algo]
+        kw = dict(seed=self.seed, gamma=self.gamma, mu=self.mu, reward_scale=self.reward_scale,
+                  batch_size=self.batch_size, actor_every=self.actor_every, critic_width=self.critic_width,
+                  actor_hidden=tuple(self.actor_hidden), lr_actor=self.lr_actor, lr_critic=self.lr_critic,
+                  normalize_states=False)
+        if agent is oraac.AGENT:
+            kw.update(n_quantiles=self.n_quantiles, n_target_quantiles=self.n_quantiles, kappa=self.kappa,
+                      n_actor_quantiles=self.n_actor_quantiles, critic_merge=self.critic_merge,
+                      distortion=self.distortion if self.algo == "raac" else "neutral")
+        else:
+            kw["alpha"] = self.alpha
+        return agent.Config.preset("cpu", preset, **kw)
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "distortion": distortions.label(self.distortion)}
+
+
+class Run:
+    """One online run of ``config`` on ``make_env()``: its generator, environment, agent, replay buffer and history.
+
+    Environment step t is ``begin(t)`` (a checkpoint when one is due), ``interact(t)`` (act, store the transition;
+    it returns the number of updates due now), that many updates of ``agent`` on ``sample()`` recorded with
+    ``record``, and ``end(t)`` (progress, evaluation, the episode's end). ``train`` below does exactly that."""
+
+    def __init__(self, config: OnlineConfig, make_env, s_mean=None, s_std=None, *, evaluate=None,
+                 progress: bool = True, desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0,
+                 resume: bool = False, prefix=None):
+        self.config, self.evaluate, self.dir, self.every = config, evaluate, checkpoint_dir, checkpoint_every
+        self.agent = ALGOS[config.algo][0]
+        self.rng = rng = np.random.default_rng(config.seed)
+        self.env = make_env()
+        S, self.A = self.env.observation_space.shape[0], self.env.action_space.shape[0]
+        self.low, self.high = (x.astype(F32) for x in (self.env.action_space.low, self.env.action_space.high))
+        self.state = self.agent.init(config.agent_config(), S, self.A, self.low, self.high, rng, s_mean, s_std)
+        if config.actor_zero_init:  # a ≡ centre (the car coasts): see the module docstring
+            for net in (self.state.params["actor"], self.state.targets["actor"]):
+                net[-1]["W"][...], net[-1]["b"][...] = 0.0, 0.0
+        self.buf = ReplayBuffer(S, self.A, config.buffer_size, config.n_step, config.gamma)
+        self.w_low = self.low if config.warmup_low is None else np.full(self.A, config.warmup_low, F32)
+        self.w_high = self.high if config.warmup_high is None else np.full(self.A, config.warmup_high, F32)
+        self.prefix = prefix or (lambda g: (g.uniform(self.w_low, self.w_high).astype(F32),
+                                            int(g.integers(0, config.prefix_steps + 1))))
+        self.history = {"config": config.to_dict(), "state": self.state, "agent": self.agent, "log": [],
+                        "episodes": [], "evals": []}
+        self.start = config.warmup if config.learning_starts is None else config.learning_starts
+        if self.start < config.batch_size:
+            raise TinyOraacError(f"updates start at step {self.start}, before the buffer holds one batch "
+                                 f"({config.batch_size}); raise learning_starts / warmup")
+        self.obs, _ = self.env.reset(seed=int(rng.integers(2 ** 31)))
+        self.held, self.plen = self._new_episode(0)
+        self.ep_return, self.ep_len, self.ep_risky, self.t0, self.done, self.metrics = 0.0, 0, 0, 0, False, {}
+        if resume and checkpoint.exists(checkpoint_dir):
+            checkpoint.load_online(checkpoint_dir, self)
+        self.bar = Progress(config.env_steps, desc or config.algo.upper(), enabled=progress)
+        self.bar.update(self.t0)
+
+    def steps(self) -> range:
+        """The environment steps still to run (all of them, or those after the checkpoint resumed from)."""
+        return range(self.t0, self.config.env_steps)
+
+    def _new_episode(self, t: int) -> tuple:
+        """(held action, prefix length) of an episode starting at step t (length 0: no prefix)."""
+        held = self.rng.uniform(self.w_low, self.w_high).astype(F32)   # (A,) the warm-up action of this episode
+        if self.config.warmup_mode == "prefix" and (t < self.config.warmup or self.rng.random() < self.config.prefix_prob):
+            a, k = self.prefix(self.rng)
+            return np.asarray(a, F32).reshape(self.A), int(k)
+        return held, 0
+
+    def save(self, t: int) -> None:
+        if self.dir is not None:
+            checkpoint.save_online(self.dir, self, t)
+
+    def begin(self, t: int, stop: bool = False) -> None:
+        """Before environment step t: a checkpoint every ``checkpoint_every`` steps, or when ``stop`` (Ctrl-C)."""
+        if t > self.t0 and self.every and t % self.every == 0 or stop:
+            self.save(t)
+
+    def interact(self, t: int) -> int:
+        """Environment step t: an exploratory or the agent's action plus noise, the transition into the buffer.
+        Returns the number of updates due now: ``updates_per_step`` once learning has started, else 0."""
+        cfg, state = self.config, self.state
+        if cfg.warmup_mode == "prefix":
+            agent = self.ep_len >= self.plen
+            a = self.agent.act(state, self.obs) if agent else self.held
+        elif t < cfg.warmup:
+            agent = False
+            a = self.held if cfg.warmup_mode == "constant" else self.rng.uniform(self.w_low, self.w_high).astype(F32)
+        else:
+            agent, a = True, self.agent.act(state, self.obs)                # (A,) deterministic policy
+        a = np.clip(a + cfg.noise * self.rng.standard_normal(self.A), self.low, self.high).astype(F32)
+        obs2, r, terminated, truncated, info = self.env.step(a)
+        truncated = truncated or bool(cfg.explore_len and self.ep_len + 1 >= self.plen + cfg.explore_len)
+        self.buf.add(self.obs, a, r, obs2, float(terminated), agent, terminated or truncated)
+        self.obs, self.done = obs2, terminated or truncated
+        self.ep_return, self.ep_len = self.ep_return + r, self.ep_len + 1
+        self.ep_risky += bool(info.get("risky", False))
+        if t < self.start:
+            return 0
+        state.opts["actor"].lr = 0.0 if state.step < cfg.actor_delay else cfg.lr_actor
+        return cfg.updates_per_step
+
+    def sample(self) -> dict:
+        """A batch of the replay buffer, drawn with the run's generator."""
+        return self.buf.sample(self.rng, self.config.batch_size, self.state.s_mean, self.state.s_std)
+
+    def record(self, metrics: dict) -> None:
+        """The metrics (floats) of the update just made; logged every ``log_every`` updates."""
+        self.metrics = metrics
+        if self.state.step % self.config.log_every == 0:
+            self.history["log"].append({"step": self.state.step, **metrics})
+
+    def diverged(self, error) -> DivergenceError:
+        """The error to raise when an update failed with ``error`` (naming the last good checkpoint)."""
+        where = self.dir if checkpoint.exists(self.dir) else "none saved"
+        return DivergenceError(f"training diverged: {error}. Last good checkpoint: {where}")
+
+    def end(self, t: int) -> None:
+        """After environment step t's updates: progress, the evaluation when due, and the episode's end."""
+        history = self.history
+        if t >= self.start:
+            self.bar.update(1, ret=history["episodes"][-1]["return"] if history["episodes"] else 0.0,
+                            **{k: v for k, v in self.metrics.items() if k.endswith("loss")})
+        else:
+            self.bar.update(1)
+        if self.evaluate is not None and self.config.eval_every and (t + 1) % self.config.eval_every == 0:
+            history["evals"].append({"env_step": t + 1, **self.evaluate(lambda s: self.agent.act(self.state, s))})
+        if self.done:
+            history["episodes"].append({"env_step": t + 1, "return": self.ep_return, "length": self.ep_len,
+                                        "risky": self.ep_risky})
+            self.obs, _ = self.env.reset(seed=int(self.rng.integers(2 ** 31)))
+            self.held, self.plen = self._new_episode(t + 1)
+            self.ep_return, self.ep_len, self.ep_risky = 0.0, 0, 0
+
+    def finish(self) -> dict:
+        """Check the parameters, save the last checkpoint; the history."""
+        check_finite(self.state.params, f"{self.config.algo} parameters after {self.state.step} updates")
+        if self.dir is not None and self.t0 < self.config.env_steps:
+            self.save(self.config.env_steps)
+        return self.history
+
+
+def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
+          desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False,
+          prefix=None) -> dict:
+    """Run ``config.env_steps`` interactions with ``make_env()``; returns the history.
+
+    ``s_mean``, ``s_std`` (S,) fix the state normalisation (None: identity). ``evaluate(act_fn) -> dict``
+    (optional) is called every ``config.eval_every`` environment steps with the deterministic policy on raw
+    states. History: ``{"config", "state" (the agent's TrainState), "agent" (its ``agent.Agent``, for act and
+    quantiles), "log": [{step, losses}], "episodes": [{"env_step", "return", "length", "risky"}],
+    "evals": [{"env_step", metrics}]}``. With ``checkpoint_dir`` the run (agent, replay buffer, environment and
+    loop) is saved every ``checkpoint_every`` environment steps, at the end and on Ctrl-C (between steps), and
+    ``resume=True`` continues it to exactly the parameters of an uninterrupted run; the environment must have
+    ``get_state`` / ``set_state`` (the car has). ``prefix(rng) -> (action (A,), steps)`` draws the exploratory
+    prefix of ``warmup_mode="prefix"`` (None: a uniform action in the warm-up range for U{0..prefix_steps} steps).
+    """
+    run = Run(config, make_env, s_mean, s_std, evaluate=evaluate, progress=progress, desc=desc,
+              checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
+    # np.errstate: autograd's tanh gradient 1/cosh² overflows to 1/inf = 0 for a saturated actor; that is the
+    # correct limit, so the warning is silenced rather than shown to every user.
+    with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c, run.bar:
+        for t in run.steps():
+            run.begin(t, ctrl_c.requested)
+            if ctrl_c.requested:        # Ctrl-C arrived during the last step (or this step's checkpoint): stop
+                raise TrainingInterrupted(t, checkpoint_dir)
+            for _ in range(run.interact(t)):
+                try:
+                    _, metrics = run.agent.update(run.state, run.sample(), run.rng)
+                except FloatingPointError as e:
+                    raise run.diverged(e) from None
+                run.record({k: float(v) for k, v in metrics.items()})
+            run.end(t)
+    return run.finish()
+
+
+def act_fn(history: dict):
+    """The trained deterministic policy of a history, on raw states (n, S) -> (n, A)."""
+    return lambda s: history["agent"].act(history["state"], s)
+
+
+def quantile_fn(history: dict):
+    """The trained critic's quantile function on raw states: (s (B,S), a (B,A), tau (B,N)) -> (B,N), reward units."""
+    return lambda s, a, tau: history["agent"].quantiles(history["state"], s, a, tau)
