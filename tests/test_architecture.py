@@ -1,0 +1,218 @@
+"""The package's shape (docs/architecture.md): imports run down the layers only, with no circle; speed tricks and
+process-wide settings stay at the edges; every file fits on a few screens.
+
+    python tests/test_architecture.py        # prints the import graph, layer by layer
+"""
+import ast
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "tinyoraac"
+
+# Every module of the package in its layer; an import may go to the same layer or below, never up.
+LAYERS = {
+    0: ["tinyoraac", "tinyoraac.utils", "tinyoraac.lib", "tinyoraac.lib.process"],
+    1: ["tinyoraac.nn", "tinyoraac.metrics", "tinyoraac.lib.normal", "tinyoraac.lib.specs", "tinyoraac.lib.fused",
+        "tinyoraac.envs", "tinyoraac.envs.car", "tinyoraac.envs.mujoco"],                            # toolkit
+    2: ["tinyoraac.distortions", "tinyoraac.critic", "tinyoraac.vae", "tinyoraac.actor"],          # the paper
+    3: ["tinyoraac.agent", "tinyoraac.training", "tinyoraac.training.loop",
+        "tinyoraac.training.checkpoint"],                                                            # agent kit
+    4: ["tinyoraac.oraac", "tinyoraac.baselines", "tinyoraac.baselines.wcpg", "tinyoraac.baselines.bear"],  # agents
+    5: ["tinyoraac.training.online", "tinyoraac.training.replay", "tinyoraac.training.population",
+        "tinyoraac.training.evaluate",                                                               # loops
+        "tinyoraac.data", "tinyoraac.data_stats", "tinyoraac.readers", "tinyoraac.behavior",
+        "tinyoraac.policies_nn"],                                                                    # datasets
+    6: ["tinyoraac.plots", "tinyoraac.plots.common", "tinyoraac.plots.car", "tinyoraac.plots.offline"],
+    7: ["tinyoraac.experiments", "tinyoraac.experiments.algorithms", "tinyoraac.experiments.offline",
+        "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
+        "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.coursework"],
+    8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
+        "tinyoraac.owcpg"],                                                                          # commands
+}
+LAYER_NAMES = {0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
+               5: "loops and datasets", 6: "plots", 7: "experiments", 8: "commands"}
+# The one circle left, in files being rewritten for another issue: data.py re-exports readers and data_stats,
+# which import data back inside functions. It is to go when the dataset files move into a data/ package.
+KNOWN_CIRCLE = {"tinyoraac.data", "tinyoraac.data_stats", "tinyoraac.readers"}
+# Files that are still over the length limit, and why (none of ours).
+LONG_FILES = {"tinyoraac/data.py": "being rewritten for another issue", "tinyoraac/behavior.py": "likewise"}
+
+
+def modules() -> dict:
+    """{module name: path} of every module of the package."""
+    out = {}
+    for path in sorted(ROOT.rglob("*.py")):
+        parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+def layer_of(name: str) -> int:
+    for layer, names in LAYERS.items():
+        if name in names or name.startswith("tinyoraac.coursework.") and "tinyoraac.coursework" in names:
+            return layer
+    raise KeyError(f"{name} has no layer: add it to LAYERS in tests/test_architecture.py")
+
+
+def imports(name: str, path: Path, mods: dict) -> dict:
+    """{module: by an old name?} of the package modules ``name`` imports anywhere in its file (functions too)."""
+    import tinyoraac
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = {}
+
+    def add(target: str) -> bool:
+        head, _, rest = target.partition("tinyoraac.")
+        if not head and rest in tinyoraac.MOVED:
+            found["tinyoraac." + tinyoraac.MOVED[rest]] = True
+        elif target in mods and target != name:
+            found.setdefault(target, False)
+        else:
+            return False
+        return True
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(up + ([base] if base else []))
+            for a in node.names:
+                if not add(f"{base}.{a.name}"):
+                    add(base)
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                add(a.name)
+    return found
+
+
+def graph() -> dict:
+    mods = modules()
+    return {name: set(imports(name, path, mods)) for name, path in mods.items()}
+
+
+def cycles(g: dict) -> list:
+    """The strongly connected components with more than one module (Tarjan's algorithm)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in g[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(comp)
+    for v in g:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_every_module_has_a_layer_and_imports_run_down_only():
+    g = graph()
+    up = [f"{a} (layer {layer_of(a)}) imports {b} (layer {layer_of(b)})" for a in g for b in g[a]
+          if layer_of(b) > layer_of(a)]
+    assert not up, "imports running back up:\n" + "\n".join(up)
+
+
+def test_no_import_circles_but_the_known_one():
+    assert [c for c in cycles(graph()) if c != KNOWN_CIRCLE] == []
+
+
+def test_new_code_imports_moved_modules_by_their_new_path():
+    """``tinyoraac.MOVED`` keeps old names working for notebooks and older code; the package itself (but for the
+    files being rewritten for another issue) uses the new paths."""
+    theirs = {"tinyoraac.behavior", "tinyoraac.data", "tinyoraac.data_stats", "tinyoraac.readers"}
+    mods = modules()
+    old = [f"{n} imports {m} by its old name" for n, p in mods.items() if n not in theirs
+           for m, by_old_name in imports(n, p, mods).items() if by_old_name]
+    assert not old
+
+
+def test_the_learning_core_knows_nothing_of_populations_processes_or_commands():
+    """One switch in nn.py (``STACKED``, set by population.update) is all the learning code knows of populations;
+    malloc and BLAS settings are the entry points' (lib/process.py)."""
+    core = ["nn", "distortions", "critic", "vae", "actor", "oraac", "agent", "utils", "metrics",
+            "baselines/wcpg", "baselines/bear", "training/loop"]
+    banned = {"population", "Generators", "agent_mean", "mallopt", "ctypes", "process", "one_blas_thread",
+              "keep_freed_memory"}
+    for name in core:
+        tree = ast.parse((ROOT / f"{name}.py").read_text())
+        used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | \
+               {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)} | \
+               {a.name.rpartition(".")[2] for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
+                for a in n.names}
+        assert not used & banned, (name, used & banned)
+    stacked = [n for n in core if "STACKED" in (ROOT / f"{n}.py").read_text()]
+    assert stacked == ["nn"]
+
+
+def test_only_entry_points_make_process_wide_settings():
+    allowed = {"tinyoraac.car", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.owcpg",
+               "tinyoraac.experiments.car", "tinyoraac.experiments.table", "tinyoraac.lib.process"}
+    callers = set()
+    for name, path in modules().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in ("start", "one_blas_thread", "keep_freed_memory") \
+                    and isinstance(node.value, ast.Name) and node.value.id == "process":
+                callers.add(name)
+    assert callers <= allowed and {"tinyoraac.car", "tinyoraac.offline", "tinyoraac.table"} <= callers
+
+
+@pytest.mark.parametrize("command", ["car", "offline", "table", "owcpg"])
+def test_a_command_pins_blas_before_numpy_is_imported(command):
+    code = (f"import os, runpy, sys\nseen = []\nclass Spy:\n    def find_spec(self, name, path=None, target=None):\n"
+            f"        if name == 'numpy' and not seen:\n            seen.append(os.environ.get('OPENBLAS_NUM_THREADS'))\n"
+            f"sys.meta_path.insert(0, Spy())\nsys.argv = ['{command}', '--help']\n"
+            f"try:\n    runpy.run_module('tinyoraac.{command}', run_name='__main__')\nexcept SystemExit:\n    pass\n"
+            f"print(seen)")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                            "MKL_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.stdout.strip().splitlines()[-1] == "['1']", out.stderr
+
+
+def test_importing_the_learning_code_changes_no_process_setting():
+    code = "import os, tinyoraac.oraac, tinyoraac.experiments.car; print(os.environ.get('OPENBLAS_NUM_THREADS'))"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.stdout.split() == ["None"], out.stderr
+
+
+def test_every_file_fits_in_300_lines():
+    long = {str(p.relative_to(ROOT.parent)): n for p in ROOT.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 300}
+    assert set(long) <= set(LONG_FILES), long
+
+
+def test_the_paper_components_are_at_the_top():
+    for name in ("distortions", "critic", "vae", "actor", "oraac"):
+        assert (ROOT / f"{name}.py").exists()
+
+
+if __name__ == "__main__":
+    g = graph()
+    for layer in sorted(LAYERS, reverse=True):
+        print(f"{layer} {LAYER_NAMES[layer]}")
+        for name in LAYERS[layer]:
+            if name in g:
+                short = lambda m: m.replace("tinyoraac.", "") if m != "tinyoraac" else "tinyoraac"
+                print(f"    {short(name):26s} -> {', '.join(sorted(short(m) for m in g[name])) or '-'}")
+    print("circles:", cycles(g) or "none")
