@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 
-.PHONY: install car test test-full bench notebooks data clean
+.PHONY: install car test test-full bench fingerprints notebooks data clean
 
 install: $(STAMP)
 
@@ -26,6 +26,9 @@ test-full: $(STAMP)      ## also the full-size studies marked slow
 
 bench: $(STAMP)          ## speed figures (prints thread counts it used)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b $(ARGS) || exit 1; done
+
+fingerprints: $(STAMP)   ## every number bit for bit against benchmarks/fingerprints.json (same machine only)
+	$(ONE_THREAD) $(PY) benchmarks/fingerprints.py --check benchmarks/fingerprints.json
 
 notebooks: $(STAMP)      ## execute every notebook in place
 	$(ONE_THREAD) $(PY) -m jupyter nbconvert --to notebook --execute --inplace notebooks/*.ipynb
