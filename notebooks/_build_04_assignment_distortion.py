@@ -92,9 +92,9 @@ print(f"graded in {time.time() - t0:.0f} s")"""),
     md("""### A worked example: a mixture of the mean and CVaR_α
 
 `hw/example_mix.py` is D[Z] = p·E[Z] + (1 − p)·CVaR_α(Z). Both terms are expectations of the quantile function
-over a distribution of levels τ: τ ~ U(0, 1) for the mean, τ ~ U(0, α) for CVaR_α (Acerbi, paper eq. 5). The
+over a distribution of levels τ: τ ~ U(0, 1) for the mean, τ ~ U(0, α) for CVaR_α (Acerbi, paper eq. 7). The
 mixture draws τ from the mixture of the two, whose CDF is G(t) = p·t + (1 − p)·min(t/α, 1). Since the actor
-draws τ = β(u) with u ~ U(0, 1) (eq. 4), β must be the **inverse** of G, a piecewise-linear function with a knee
+draws τ = β(u) with u ~ U(0, 1) (eq. 6), β must be the **inverse** of G, a piecewise-linear function with a knee
 at u = G(α) = pα + 1 − p. A tempting shortcut, β(u) = p·u + (1 − p)·α·u, is *not* the mixture: it is exactly
 CVaR at level p + (1 − p)α.
 
