@@ -8,7 +8,8 @@ Each entry is the sha256 of the exact bytes of a run's results: every parameter,
 and rollouts. Covered (small sizes, about 3 minutes on one core):
 
 * ``oraac.update`` for each algorithm of the family (oraac with cvar / cpw / wang / power, o-d4pg, raac, vae),
-  with ``actor_every`` = 2, n-step discounts ``g`` and the paper's 16-wide critic merge;
+  with ``actor_every`` = 2, n-step discounts ``g``, the paper's 16-wide critic merge and (where the code has it)
+  BCQ's best of ``n_action_samples`` = 3;
 * ``oraac.train`` (the offline loop) with evaluations, best-by-CVaR selection, and a run killed at an
   evaluation and resumed from its checkpoint (which must equal the uninterrupted one);
 * WCPG, O-WCPG and BEAR updates, and their ``train`` through the same loop;
@@ -152,6 +153,9 @@ def case_oraac_updates(out):
         cfg = oraac.Config.preset("cpu", algo, **TINY, **extra)
         key = f"oraac.update {algo} {sorted(extra.items())}"
         out[key] = sha(updates(oraac, cfg))
+    if "n_action_samples" in oraac.Config.__dataclass_fields__:   # BCQ's best of n (in the target and in act)
+        cfg = oraac.Config.preset("cpu", "oraac", **TINY, n_action_samples=3)
+        out["oraac.update oraac n_action_samples 3"] = sha(updates(oraac, cfg))
     cfg = oraac.Config.preset("cpu", "raac", **TINY)
     out["oraac.update raac n-step g"] = sha(updates(oraac, cfg, nstep=True))
     st = oraac.init(cfg, S, A, -1.0, 1.0, np.random.default_rng(3))
