@@ -25,7 +25,8 @@ use (500 steps Hopper / Walker2d, 200 steps HalfCheetah).
 Rollouts run in a pool of worker processes. Every episode's reset seed is drawn by the parent from one
 ``np.random.Generator``, so a seed gives the same policy whatever the number of workers.
 
-Retrain the shipped policies with ``python -m tinyoraac.behavior train hopper --seed 0`` (see ``PRESETS``).
+Retrain the shipped policies with ``python -m tinyoraac.behavior train hopper --seed 0`` (see ``PRESETS``;
+choosing and saving the snapshots is ``behavior_ship.py``).
 """
 from __future__ import annotations
 
@@ -44,8 +45,7 @@ from . import checkpoint
 from .policies_nn import POLICY_DIR, LinearPolicy, MLPPolicy, forward, init_params, load_policy, make_policy
 from .utils import Progress, TinyOraacError, TrainingInterrupted, as_generator, interrupt_between_steps, write_json
 
-__all__ = ["ARSConfig", "PRESETS", "LinearPolicy", "MLPPolicy", "load_policy", "train", "train_and_ship",
-           "pick_snapshots"]
+__all__ = ["ARSConfig", "PRESETS", "LinearPolicy", "MLPPolicy", "load_policy", "train"]
 
 ENV_IDS = {"hopper": "Hopper-v5", "walker2d": "Walker2d-v5", "halfcheetah": "HalfCheetah-v5"}
 HORIZONS = {"hopper": 500, "walker2d": 500, "halfcheetah": 200}
@@ -68,6 +68,13 @@ class ARSConfig:
     hidden: int = 0                # 0: linear policy; H > 0: one hidden layer of H tanh units
     speed_cap: float = 0.0         # > 0: forward velocity above this earns nothing in training (a gait's speed)
     action_noise: float = 0.0      # std of Gaussian noise on training and selection actions (0 = none)
+    speed_lo: float = 0.0          # speed_hi > 0: the policy takes a target speed v* ∈ [speed_lo, speed_hi] as an
+    speed_hi: float = 0.0          #   extra input and is rewarded for tracking it (a speed knob; see rollout)
+    speed_switch: float = 0.01     # per-step probability that a training episode redraws its v*
+
+    @property
+    def conditioned(self) -> bool:
+        return self.speed_hi > 0
 
 
 # Settings that produced the shipped policies (probed: see docs/datasets.md).
@@ -102,20 +109,30 @@ def rollout(env, M, mean, std, horizon: int, seed: int, cfg: ARSConfig):
 
     The training reward is r − shift − max(0, v − speed_cap) (v the forward velocity; no cap when 0), with
     ``cfg.action_noise`` on the actions (drawn from ``default_rng([seed, 1])``) and the episode cut at
-    ``cfg.flip_limit``. Returns (training return, steps, Σs, Σs², the same return without the shift,
-    true return of r)."""
+    ``cfg.flip_limit``. A speed-knob policy (``cfg.conditioned``) sees [s, v*] and its forward reward v is
+    replaced by the tent v* − |v − v*| (v below v* earns v, above it loses), v* drawn uniformly in
+    [speed_lo, speed_hi] at the start and again with probability ``speed_switch`` per step
+    (``default_rng([seed, 2])``). Returns (training return, steps, Σx, Σx² of the inputs x, the same return
+    without the shift, true return of r)."""
     obs, _ = env.reset(seed=int(seed))
     total = scored = true_total = 0.0
     s_sum, s_sq = np.zeros_like(mean), np.zeros_like(mean)
     noise = np.random.default_rng([int(seed), 1]) if cfg.action_noise else None
+    knob = np.random.default_rng([int(seed), 2]) if cfg.conditioned else None
+    v_star = knob.uniform(cfg.speed_lo, cfg.speed_hi) if knob else 0.0
     for t in range(horizon):
-        s_sum += obs
-        s_sq += obs * obs
-        a = forward(M, (obs - mean) / std, cfg.hidden)
+        if knob is not None and t and knob.random() < cfg.speed_switch:
+            v_star = knob.uniform(cfg.speed_lo, cfg.speed_hi)
+        x = np.append(obs, v_star) if knob is not None else obs
+        s_sum += x
+        s_sq += x * x
+        a = forward(M, (x - mean) / std, cfg.hidden)
         if noise is not None:
             a = np.clip(a + cfg.action_noise * noise.standard_normal(a.shape), -1.0, 1.0)
         obs, r, terminated, _, info = env.step(a)
-        capped = r - max(0.0, info["x_velocity"] - cfg.speed_cap) if cfg.speed_cap else r
+        v = info["x_velocity"]
+        capped = r - v + v_star - abs(v - v_star) if knob is not None else \
+            r - max(0.0, v - cfg.speed_cap) if cfg.speed_cap else r
         total += capped - cfg.shift
         scored += capped
         true_total += r
@@ -188,7 +205,7 @@ def train(cfg: ARSConfig, verbose: bool = True, checkpoint_dir=None, checkpoint_
     rng = as_generator(cfg.seed)
     horizon = HORIZONS[cfg.env]
     probe = _make_raw_env(cfg.env)
-    S, A = probe.observation_space.shape[0], probe.action_space.shape[0]
+    S, A = probe.observation_space.shape[0] + cfg.conditioned, probe.action_space.shape[0]   # [s, v*]
     mean, std = np.zeros(S), np.ones(S)
     n, s_sum, s_sq = 0, np.zeros(S), np.zeros(S)
     eval_seeds = rng.integers(2**31, size=cfg.eval_episodes)  # the same episodes at every evaluation
@@ -236,76 +253,6 @@ def train(cfg: ARSConfig, verbose: bool = True, checkpoint_dir=None, checkpoint_
     return {"config": asdict(cfg), "history": history, "snapshots": snapshots}
 
 
-def pick_snapshots(snapshots, medium_fraction: float = 0.4) -> tuple[int, int]:
-    """Indices of (medium, expert): expert = best return; medium = closest to ``medium_fraction`` × expert."""
-    rets = np.array([s[3] for s in snapshots])
-    expert = int(np.argmax(rets))
-    cand = np.arange(1, expert + 1) if expert > 0 else np.array([0])  # snapshot 0 is the untrained policy
-    medium = int(cand[np.argmin(np.abs(rets[cand] - medium_fraction * rets[expert]))])
-    return medium, expert
-
-
-def train_and_ship(cfg: ARSConfig, out_dir=POLICY_DIR, final_episodes: int = 20, verbose: bool = True,
-                   checkpoint_dir=None, resume: bool = False) -> dict:
-    """Train, pick medium and expert, re-evaluate them on ``final_episodes`` fresh episodes, save both ``.npz``."""
-    t0 = time.time()
-    run = train(cfg, verbose=verbose, checkpoint_dir=checkpoint_dir, resume=resume)
-    medium, expert = pick_snapshots(run["snapshots"])
-    rng = as_generator([cfg.seed, 1])  # fresh evaluation episodes, not the ones used for selection
-    seeds = rng.integers(2**31, size=final_episodes)
-    preset = asdict(PRESETS[cfg.env])
-    flags = "".join(f" --{k.replace('_', '-')} {v}" for k, v in asdict(cfg).items()
-                    if k not in ("env", "seed", "workers") and v != preset[k])
-    command = f"python -m tinyoraac.behavior train {cfg.env} --seed {cfg.seed}{flags}"
-    out, plain = {}, replace(cfg, flip_limit=0.0, action_noise=0.0)  # the plain task: no cut, no noise
-    with make_pool(cfg.env, cfg.workers) as pool:
-        for level, i in (("medium", medium), ("expert", expert)):
-            M, mean, std, sel_ret, steps = run["snapshots"][i]
-            rets = evaluate(pool, M, mean, std, HORIZONS[cfg.env], seeds, plain, scored=False)
-            meta = {"env": cfg.env, "env_id": ENV_IDS[cfg.env], "level": level, "horizon": HORIZONS[cfg.env],
-                    "return_mean": float(rets.mean()), "return_std": float(rets.std()),
-                    "return_min": float(rets.min()), "eval_episodes": final_episodes,
-                    "selection_return": sel_ret, "iteration": run["history"][i]["iteration"],
-                    "env_steps": int(steps), "seed": cfg.seed, "command": command, "config": asdict(cfg)}
-            make_policy(M, mean, std, meta, cfg.hidden).save(Path(out_dir) / f"{cfg.env}-{level}.npz")
-            out[level] = meta
-    out["history"], out["seconds"] = run["history"], time.time() - t0
-    write_json(Path(out_dir) / f"{cfg.env}-history.json", out).chmod(0o644)
-    return out
-
-
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m tinyoraac.behavior", description=__doc__.split("\n")[0])
-    sub = p.add_subparsers(dest="cmd", required=True)
-    t = sub.add_parser("train", help="train ARS and save ENV-medium.npz and ENV-expert.npz")
-    t.add_argument("env", choices=sorted(ENV_IDS))
-    for f, v in asdict(ARSConfig()).items():
-        if f != "env":
-            t.add_argument(f"--{f.replace('_', '-')}", type=type(v), default=None)
-    t.add_argument("--out", default=str(POLICY_DIR), help="folder for the policy .npz files")
-    t.add_argument("--checkpoint", default=None, metavar="DIR", help="save the run every 10 iterations in DIR")
-    t.add_argument("--resume", action="store_true", help="continue the run saved in --checkpoint DIR")
-    s = sub.add_parser("show", help="print the metadata of a shipped policy")
-    s.add_argument("name", help="e.g. hopper-expert")
-    a = p.parse_args(argv)
-    if a.cmd == "show":
-        print(json.dumps(load_policy(a.name).metadata, indent=2))
-        return
-    overrides = {f: getattr(a, f) for f in asdict(ARSConfig()) if f != "env" and getattr(a, f) is not None}
-    try:
-        res = train_and_ship(replace(PRESETS[a.env], **overrides), out_dir=a.out, checkpoint_dir=a.checkpoint,
-                             resume=a.resume)
-    except TrainingInterrupted as e:
-        print(f"\n{e} (add --resume to the same command)", file=sys.stderr)
-        raise SystemExit(130)
-    except TinyOraacError as e:
-        raise SystemExit(f"error: {e}")
-    for level in ("medium", "expert"):
-        m = res[level]
-        print(f"{a.env}-{level}: return {m['return_mean']:.1f} ± {m['return_std']:.1f} "
-              f"(iteration {m['iteration']}, {m['env_steps']} steps)")
-    print(f"{res['seconds']:.0f} s")
-
-
-if __name__ == "__main__":
+if __name__ == "__main__":     # the CLI lives with the shipping code (behavior_ship.py)
+    from .behavior_ship import main
     main()

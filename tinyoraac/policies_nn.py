@@ -66,9 +66,20 @@ class LinearPolicy:
     def params(self) -> np.ndarray:
         return self.M
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Action(s) for observation(s) ``obs`` (S,) or (B, S)."""
-        return forward(self.params, (np.asarray(obs, np.float64) - self.mean) / self.std, self.hidden)
+    @property
+    def speed_range(self):
+        """[lo, hi] of a speed-knob policy (it takes a target speed v* as an extra input), else None."""
+        return self.metadata.get("speed_range")
+
+    def act(self, obs: np.ndarray, speed=None) -> np.ndarray:
+        """Action(s) for observation(s) ``obs`` (S,) or (B, S); a speed-knob policy also needs ``speed`` v*
+        (a number, or one per row)."""
+        x = np.asarray(obs, np.float64)
+        if self.speed_range is not None:
+            if speed is None:
+                raise TinyOraacError(f"this policy takes a target speed in {self.speed_range}: act(obs, speed=v)")
+            x = np.concatenate([x, np.broadcast_to(np.asarray(speed, np.float64)[..., None], x.shape[:-1] + (1,))], -1)
+        return forward(self.params, (x - self.mean) / self.std, self.hidden)
 
     def _arrays(self) -> dict:
         return {"M": self.M}
@@ -97,7 +108,7 @@ def make_policy(params, mean, std, metadata: dict, hidden: int = 0) -> LinearPol
 def load_policy(name_or_path) -> LinearPolicy:
     """A shipped policy by name (``"hopper-expert"``) or any policy ``.npz`` path (linear or MLP)."""
     path = Path(name_or_path)
-    if not path.suffix:
+    if path.suffix != ".npz":   # a shipped name (which may hold a dot: "hopper-cap0.8")
         path = POLICY_DIR / f"{name_or_path}.npz"
     if not path.exists():
         shipped = sorted(p.stem for p in POLICY_DIR.glob("*.npz"))
