@@ -5,10 +5,11 @@ import signal
 import numpy as np
 import pytest
 
-from tinyoraac import behavior
-from tinyoraac.behavior import ARSConfig, LinearPolicy, MLPPolicy, load_policy, pick_snapshots, train
+from tinyoraac import behavior, behavior_ship
+from tinyoraac.behavior import ARSConfig, LinearPolicy, MLPPolicy, load_policy, train
+from tinyoraac.behavior_ship import pick_snapshots
 from tinyoraac.policies_nn import mlp_size
-from tinyoraac.envs.mujoco import DATASETS
+from tinyoraac.envs.mujoco import MAIN_DATASETS, PAPER_DATASETS
 from tinyoraac.utils import TinyOraacError, TrainingInterrupted
 
 TINY = ARSConfig(env="hopper", seed=0, iterations=15, n_directions=8, top=4, step_size=0.02, noise=0.025,
@@ -114,11 +115,12 @@ def test_mlp_training_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):
         assert a[3] == b[3]
 
 
-@pytest.mark.parametrize("name", sorted(DATASETS))
+@pytest.mark.parametrize("name", sorted(s.policies[0][0] for s in PAPER_DATASETS.values()))
 def test_shipped_policies(name):
+    """The first session's ARS policies (the -paper datasets): medium ≈ 0.4 × expert, as D4RL's."""
     pol = load_policy(name)
     m = pol.metadata
-    assert m["env"] == DATASETS[name].env and m["level"] == DATASETS[name].level
+    assert f"{m['env']}-{m['level']}" == name
     assert m["command"].startswith(f"python -m tinyoraac.behavior train {m['env']}")
     assert m["return_mean"] > 0 and m["env_steps"] > 0
     other = load_policy(name.replace("medium", "expert") if "medium" in name else name.replace("expert", "medium"))
@@ -127,6 +129,24 @@ def test_shipped_policies(name):
     assert 0.25 < ratio < 0.6, ratio
 
 
+@pytest.mark.parametrize("name", sorted({p for s in MAIN_DATASETS.values() for p, _ in s.policies}))
+def test_shipped_gaits_of_the_main_datasets(name):
+    """Every behaviour of Table 1's datasets is shipped with the command that retrains it, trained with the data's
+    action noise; a speed-knob policy records its range and needs a target speed to act."""
+    pol = load_policy(name)
+    m = pol.metadata
+    assert m["command"].startswith(f"python -m tinyoraac.behavior train {m['env']}") and m["return_mean"] > 0
+    assert name.endswith("-expert") or m["config"]["action_noise"] == 0.1   # the first session's expert: no noise
+    obs = np.zeros(pol.mean.shape[0] - (pol.speed_range is not None))
+    if pol.speed_range is not None:
+        assert "--speed-hi" in m["command"] and pol.act(obs, speed=pol.speed_range[0]).shape == pol.act(
+            obs, speed=pol.speed_range[1]).shape
+        with pytest.raises(TinyOraacError, match="target speed"):
+            pol.act(obs)
+    else:
+        assert np.all(np.abs(pol.act(obs)) <= 1)
+
+
 def test_cli_show(capsys):
-    behavior.main(["show", "hopper-expert"])
+    behavior_ship.main(["show", "hopper-expert"])
     assert '"return_mean"' in capsys.readouterr().out

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tinyoraac import data
-from tinyoraac.envs.mujoco import HORIZONS, PITCH_INDEX, RiskSpec
+from tinyoraac.envs.mujoco import DATASETS, HORIZONS, PITCH_INDEX, RiskSpec, dataset_spec
 from tinyoraac.utils import TinyOraacError
 
 SIZE = 2000
@@ -13,9 +13,9 @@ SIZE = 2000
 
 @pytest.fixture(scope="module")
 def hopper(tmp_path_factory):
-    """A 2k-transition hopper-medium made once for the module (written in a temporary cache)."""
+    """A 2k-transition hopper-medium-paper (one ARS policy) made once for the module (in a temporary cache)."""
     cache = tmp_path_factory.mktemp("cache")
-    return data.load("hopper-medium", size=SIZE, seed=3, cache=cache, verbose=False), cache
+    return data.load("hopper-medium-paper", size=SIZE, seed=3, cache=cache, verbose=False), cache
 
 
 def test_made_dataset_keys_dtypes_metadata(hopper):
@@ -29,7 +29,8 @@ def test_made_dataset_keys_dtypes_metadata(hopper):
     m = ds["metadata"]
     assert m["env_id"] == "Hopper-v5" and m["size"] == SIZE and m["seed"] == 3
     assert m["noise"] == data.NOISE and m["generator_version"] == data.GENERATOR_VERSION
-    assert set(m["versions"]) >= {"gymnasium", "mujoco"} and m["policy"]["name"] == "hopper-medium"
+    assert set(m["versions"]) >= {"gymnasium", "mujoco"} and [p["name"] for p in m["policies"]] == ["hopper-medium"]
+    assert np.all(ds["infos/policy"] == 0) and ds["infos/policy"].dtype == np.int8
     assert RiskSpec.from_dict(m["risk"]).index == PITCH_INDEX
     assert m["stats"]["risky_fraction"] == pytest.approx(ds["risky"].mean())
     np.testing.assert_array_equal(ds["observations"][:, 1], ds["infos/qpos"][:, 2])  # qpos is the pre-step state
@@ -55,29 +56,58 @@ def test_episode_boundaries_exact(hopper):
 
 def test_same_seed_same_data_whatever_the_workers(hopper):
     ds, _ = hopper
-    again = data.make("hopper-medium", size=SIZE, seed=3, workers=1, verbose=False)
+    again = data.make("hopper-medium-paper", size=SIZE, seed=3, workers=1, verbose=False)
     for k in ("observations", "actions", "rewards", "terminals"):
         np.testing.assert_array_equal(again[k], ds[k])
-    other = data.make("hopper-medium", size=SIZE, seed=4, workers=1, verbose=False)
+    other = data.make("hopper-medium-paper", size=SIZE, seed=4, workers=1, verbose=False)
     assert not np.array_equal(other["actions"], ds["actions"])
+
+
+def test_a_speed_knob_dataset_records_its_target_speeds():
+    """hopper-medium drives one policy at target speeds v* ~ U(speeds), a new one with probability ``switch`` per
+    step: every step records its v*, which stays inside the range and changes only within episodes as often
+    as the switch says; the policy really follows it (faster steps where v* is higher)."""
+    ds = data.make("hopper-medium", size=6000, seed=0, workers=1, verbose=False)
+    spec, m = dataset_spec("hopper-medium"), ds["metadata"]
+    lo, hi = spec.speeds
+    v_star = ds["infos/speed"]
+    assert m["speeds"] == [lo, hi] and m["switch"] == spec.switch and np.all(ds["infos/policy"] == 0)
+    assert lo <= v_star.min() and v_star.max() <= hi
+    starts = np.r_[0, data.episode_ends(ds)[:-1]]
+    changed = np.flatnonzero(np.diff(v_star) != 0) + 1                 # steps whose v* differs from the last
+    within = np.setdiff1d(changed, starts)
+    assert abs(len(within) / len(v_star) - spec.switch) < 4 * np.sqrt(spec.switch / len(v_star))
+    v = ds["next_observations"][:, spec.risk.index]
+    assert v[v_star > np.median(v_star)].mean() > v[v_star <= np.median(v_star)].mean() + 0.1
+
+
+def test_a_two_gait_dataset_hands_over_between_its_gaits():
+    ds = data.make("halfcheetah-medium", size=4000, seed=0, workers=1, verbose=False)
+    spec, k = dataset_spec("halfcheetah-medium"), ds["infos/policy"]
+    assert [p["name"] for p in ds["metadata"]["policies"]] == [p for p, _ in spec.policies]
+    assert set(np.unique(k)) == {0, 1}
+    handovers = np.setdiff1d(np.flatnonzero(np.diff(k) != 0) + 1, np.r_[0, data.episode_ends(ds)[:-1]])
+    assert abs(len(handovers) / len(k) - spec.switch) < 4 * np.sqrt(spec.switch / len(k))
+    v = ds["next_observations"][:, spec.risk.index]                    # the bold gait is the faster one
+    assert v[k == 1].mean() > v[k == 0].mean() + 0.5                   # (hand-overs blur the 1.8 m/s gap)
 
 
 def test_checksum_failure_and_version_change_regenerate(hopper, capsys, monkeypatch):
     ds, cache = hopper
-    path = data.dataset_path("hopper-medium", SIZE, 3, cache)
+    path = data.dataset_path("hopper-medium-paper", SIZE, 3, cache)
     raw = bytearray(path.read_bytes())
     raw[len(raw) // 2] ^= 0xFF
     path.write_bytes(bytes(raw))
     with pytest.raises(TinyOraacError, match="corrupt"):
         data.read(path)
-    again = data.load("hopper-medium", size=SIZE, seed=3, cache=cache, verbose=False)
+    again = data.load("hopper-medium-paper", size=SIZE, seed=3, cache=cache, verbose=False)
     assert "regenerating" in capsys.readouterr().err
     np.testing.assert_array_equal(again["observations"], ds["observations"])
     data.read(path)  # valid again
     monkeypatch.setattr(data, "GENERATOR_VERSION", data.GENERATOR_VERSION + 1)
     with pytest.raises(TinyOraacError, match="generator version"):
         data.read(path)
-    assert data.load("hopper-medium", size=SIZE, seed=3, cache=cache, verbose=False)["metadata"][
+    assert data.load("hopper-medium-paper", size=SIZE, seed=3, cache=cache, verbose=False)["metadata"][
         "generator_version"] == data.GENERATOR_VERSION
     assert "regenerating" in capsys.readouterr().err
 
@@ -211,7 +241,7 @@ def test_load_minari_schema(hopper, tmp_path):
 def test_cli_list_and_errors(capsys):
     data.main(["list"])
     out = capsys.readouterr().out
-    assert all(n in out for n in data.DATASETS)
+    assert all(n in out for n in DATASETS)
     with pytest.raises(TinyOraacError, match="unknown dataset"):
         data.main(["info", "hopper-random"])
 
@@ -219,12 +249,12 @@ def test_cli_list_and_errors(capsys):
 def test_changed_reward_parameters_regenerate(hopper, capsys, monkeypatch):
     ds, cache = hopper
     from tinyoraac.envs import mujoco
-    data.load("hopper-medium", size=SIZE, seed=3, cache=cache, verbose=False)  # a current file first
+    data.load("hopper-medium-paper", size=SIZE, seed=3, cache=cache, verbose=False)  # a current file first
     capsys.readouterr()
-    spec = mujoco.DATASETS["hopper-medium"]
+    spec = mujoco.DATASETS["hopper-medium-paper"]
     new = mujoco.DatasetSpec(**{**spec.__dict__, "risk": RiskSpec(**{**spec.risk.to_dict(), "threshold": 0.05})})
-    monkeypatch.setitem(mujoco.DATASETS, "hopper-medium", new)
-    got = data.load("hopper-medium", size=SIZE, seed=3, cache=cache, verbose=False)
+    monkeypatch.setitem(mujoco.DATASETS, "hopper-medium-paper", new)
+    got = data.load("hopper-medium-paper", size=SIZE, seed=3, cache=cache, verbose=False)
     assert "other reward parameters" in capsys.readouterr().err
     assert got["metadata"]["risk"]["threshold"] == 0.05
     np.testing.assert_array_equal(got["risky"], np.abs(got["next_observations"][:, 1]) > 0.05)
@@ -235,7 +265,7 @@ def _synthetic(pitch, r_bar, env="hopper", level="medium"):
     T = len(pitch)
     nxt = np.zeros((T, 11), np.float32)
     nxt[:, 1] = pitch
-    risk = data.dataset_spec(f"{env}-{level}").risk
+    risk = data.dataset_spec(f"{env}-{level}-paper").risk
     return {"next_observations": nxt, "rewards_bar": np.asarray(r_bar, np.float32),
             "risky": np.abs(nxt[:, 1]) > risk.threshold,
             "metadata": {"env": env, "level": level, "risk": risk.to_dict()}}
@@ -249,16 +279,6 @@ def test_calibrate_threshold_rule():
     assert thr == pytest.approx(0.03) and "median" in rule
     tilted = _synthetic(rng.uniform(-0.2, 0.2, 1000), np.ones(1000))   # paper's 0.1: 50 % risky → kept
     assert calibrate_threshold(tilted) == (0.1, "paper")
-
-
-def test_tradeoff_check_by_hand():
-    from tinyoraac.data_stats import tradeoff
-    pitch = np.r_[np.full(10, 0.5), np.zeros(30)]                     # hopper-medium: 10 risky steps
-    pays = tradeoff(_synthetic(pitch, np.r_[np.full(10, 9.0), np.full(30, 3.0)]))
-    assert pays["reward_per_risky_step"] == 9.0 and pays["reward_per_safe_step"] == 3.0
-    assert pays["expected_penalty_per_risky_step"] == 5.0 and pays["tradeoff"]   # gains 6 > costs 5
-    assert not tradeoff(_synthetic(pitch, np.r_[np.full(10, 7.0), np.full(30, 3.0)]))["tradeoff"]
-    assert tradeoff(_synthetic(np.zeros(5), np.ones(5)))["reward_per_risky_step"] is None
 
 
 def test_cli_make_writes_the_file(tmp_path, capsys):

@@ -3,16 +3,16 @@ import numpy as np
 import pytest
 
 from tinyoraac.data import relabel
-from tinyoraac.envs.mujoco import (DATASETS, ENV_IDS, PITCH_INDEX, RISK_STREAM, VELOCITY_INDEX, RiskSpec,
-                                   dataset_spec, make_env, paper_risk, penalty)
+from tinyoraac.envs.mujoco import (DATASETS, ENV_IDS, MAIN_DATASETS, PAPER_DATASETS, PITCH_INDEX, RISK_STREAM,
+                                   VELOCITY_INDEX, RiskSpec, dataset_spec, make_env, paper_risk, penalty)
 from tinyoraac.utils import TinyOraacError
 
-VEL = RiskSpec(VELOCITY_INDEX, threshold=4.0, penalty=70.0, prob=0.1)
+VEL = RiskSpec(VELOCITY_INDEX["halfcheetah"], threshold=4.0, penalty=70.0, prob=0.1)
 PITCH = RiskSpec(PITCH_INDEX, threshold=0.1, penalty=50.0, prob=0.1, two_sided=True)
 
 
-@pytest.mark.parametrize("env,index,source", [("halfcheetah", VELOCITY_INDEX, "qvel0"),
-                                              ("hopper", PITCH_INDEX, "qpos2"), ("walker2d", PITCH_INDEX, "qpos2")])
+@pytest.mark.parametrize("env,index,source", [(e, VELOCITY_INDEX[e], "qvel0") for e in sorted(VELOCITY_INDEX)]
+                         + [("hopper", PITCH_INDEX, "qpos2"), ("walker2d", PITCH_INDEX, "qpos2")])
 def test_risk_variable_index_matches_mujoco_state(env, index, source):
     e = make_env(env, seed=0)
     obs, _ = e.reset()
@@ -89,7 +89,7 @@ def _record(name, risk, seed, steps, rng):
 
 @pytest.mark.parametrize("name,risk", [
     ("hopper", RiskSpec(PITCH_INDEX, 0.02, 50.0, prob=0.3, two_sided=True)),
-    ("halfcheetah", RiskSpec(VELOCITY_INDEX, 0.0, 70.0, prob=0.3))])
+    ("halfcheetah", RiskSpec(VELOCITY_INDEX["halfcheetah"], 0.0, 70.0, prob=0.3))])
 def test_offline_relabelling_replays_online_rewards(name, risk):
     seed = 11
     rec = _record(name, risk, seed, 300, np.random.default_rng(0))
@@ -131,7 +131,13 @@ def test_horizons_and_seeding():
 
 
 def test_registry():
-    assert sorted(DATASETS) == sorted(f"{e}-{l}" for e in ENV_IDS for l in ("medium", "expert"))
+    main = sorted(f"{e}-{l}" for e in ENV_IDS for l in ("medium", "expert"))
+    assert sorted(MAIN_DATASETS) == main and sorted(PAPER_DATASETS) == [f"{n}-paper" for n in main]
+    assert DATASETS == {**MAIN_DATASETS, **PAPER_DATASETS}
+    for name, s in PAPER_DATASETS.items():   # the first session's data: one ARS policy, the paper's penalties
+        assert s.policies == ((f"{s.env}-{s.level}", 1.0),) and s.risk.penalty == paper_risk(s.env).penalty
+    for name, s in MAIN_DATASETS.items():    # Table 1's: on the forward velocity, with a safer and a riskier behaviour
+        assert s.risk.index == VELOCITY_INDEX[s.env] and not s.risk.two_sided and len(s.reference) == 2
     for name, s in DATASETS.items():
         assert s.env_id == ENV_IDS[s.env] and s.horizon == (200 if s.env == "halfcheetah" else 500)
         assert make_env(name).risk == s.risk

@@ -84,7 +84,8 @@ def test_raac_and_o_d4pg_configs():
     raac = offline.OfflineConfig(algo="raac").agent_config()
     assert raac.use_vae is False and raac.lam == 1.0 and raac.distortion.spec == "cvar:0.1"
     assert offline.OfflineConfig(algo="o-d4pg").agent_config().distortion.spec == "neutral"
-    assert offline.OfflineConfig(dataset="halfcheetah-medium").agent_config().lam == 0.5   # the paper's λ
+    assert offline.OfflineConfig(dataset="halfcheetah-medium-paper").agent_config().lam == 0.5   # the paper's λ
+    assert offline.OfflineConfig(dataset="halfcheetah-medium").agent_config().lam == 0.25  # 0.5 collapses there
 
 
 # ------------------------------------------------------------------------------------------ the sweep
@@ -184,3 +185,23 @@ def test_offline_cli_with_a_tiny_budget(tmp_path, small_hopper):
     assert res["config"]["agent"] == {"batch_size": 32, "vae_hidden": [16, 16]}
     bad = subprocess.run(cmd[:3] + ["--algo", "bcq"], capture_output=True, text=True, env=env, timeout=120)
     assert bad.returncode != 0 and "unknown algorithm 'bcq'" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_redesigned_dataset_is_another_run(tmp_path, monkeypatch):
+    """results.json records the dataset's design: after a redesign under the same name the sweep does not take
+    the old run as finished, and resuming or loading it is refused with what to do."""
+    import dataclasses
+    from tinyoraac.envs import mujoco
+    cfg = offline.OfflineConfig(dataset="hopper-medium", steps=10)
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "results.json").write_text(json.dumps({"config": cfg.resolved()}))
+    (folder / "run.json").write_text(json.dumps(cfg.resolved()))
+    assert table.is_done(folder, cfg) and offline.saved_config(folder).resolved() == cfg.resolved()
+    spec = mujoco.DATASETS["hopper-medium"]
+    redesigned = dataclasses.replace(spec, risk=dataclasses.replace(spec.risk, penalty=spec.risk.penalty + 1))
+    monkeypatch.setitem(mujoco.DATASETS, "hopper-medium", redesigned)
+    assert cfg.resolved()["design"]["risk"]["penalty"] == spec.risk.penalty + 1
+    assert not table.is_done(folder, cfg)
+    with pytest.raises(TinyOraacError, match="earlier design of hopper-medium"):
+        offline.saved_config(folder)

@@ -70,7 +70,7 @@ def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
 
 
 def test_offline_config_is_o_wcpg_with_the_runs_budget():
-    cfg = owcpg.offline_config(offline.OfflineConfig(dataset="halfcheetah-medium", algo="o-wcpg",
+    cfg = owcpg.offline_config(offline.OfflineConfig(dataset="halfcheetah-medium-paper", algo="o-wcpg",
                                                      agent={"alpha": 0.25}))
     assert isinstance(cfg, wcpg.Config) and cfg.use_vae and cfg.alpha == 0.25
     assert cfg.lam == 0.5 and cfg.gamma == 0.9 and cfg.steps == offline.BUDGETS["cpu"]["steps"]  # the paper's λ, the CPU budget

@@ -182,7 +182,7 @@ def test_catalogue_bad_distortions_through_the_cli(cache, tmp_path, name):
 
 
 def _saved_dataset(tmp_path, mutate):
-    ds = data.make("hopper-medium", size=3000, seed=0, verbose=False)
+    ds = data.make("hopper-medium-paper", size=3000, seed=0, verbose=False)   # its hopper falls: terminals
     mutate(ds)
     return ds
 

@@ -54,7 +54,7 @@ def load(out: Path, datasets=None, rows=ROWS, seeds: int = 5) -> dict:
     out = Path(out)
     if not out.is_dir():
         raise TinyOraacError(f"no sweep folder {out}: run `python -m tinyoraac.table --out {out}` first")
-    runs = table.load_runs(table.make_jobs(list(datasets or table.DATASETS), list(rows), seeds, out))
+    runs = table.load_runs(table.make_jobs(list(datasets or table.MAIN_DATASETS), list(rows), seeds, out))
     if not runs:
         raise TinyOraacError(f"no finished runs of rows {list(rows)} under {out}")
     return runs

@@ -1,7 +1,8 @@
 """Offline datasets for Section 5.2: made locally with the shipped behaviour policies, or read from D4RL/Minari.
 
-D4RL downloads at run time and needs mujoco-py, so ``make("hopper-medium")`` rolls out the shipped ARS policy
-(``tinyoraac/policies/hopper-medium.npz``) with Gaussian action noise (``NOISE``) on gymnasium's Hopper-v5.
+D4RL downloads at run time and needs mujoco-py, so ``make("hopper-medium")`` rolls out the dataset's shipped ARS
+policies (``envs.mujoco.DATASETS``: one policy, two gaits handing over, or a speed knob at changing target
+speeds; ``tinyoraac/policies/``) with Gaussian action noise (``NOISE``) on gymnasium's Hopper-v5.
 
 Keys of a dataset (a dict of arrays, T transitions; validated by ``validate``):
     observations (T, S) f32    actions (T, A) f32        next_observations (T, S) f32
@@ -12,16 +13,16 @@ Keys of a dataset (a dict of arrays, T transitions; validated by ``validate``):
     timeouts (T,) bool         the episode was cut: time limit (200 / 500 steps) or, for the very last
                                transition of a made dataset, the dataset size (the only episode cut short)
     infos/qpos, infos/qvel     MuJoCo state *before* the step (made datasets only)
-    metadata (dict)            policy, noise, seed, env id, versions, reward parameters, size, generator version
+    infos/policy (T,) i8       which behaviour policy acted; infos/speed (T,) f32: its target speed v* (or 0)
+    metadata (dict)            policies, switch, speeds, noise, seed, env id, versions, reward parameters, size
 ``relabel(ds, rng)`` draws a fresh realization of ``rewards`` (and recomputes ``risky``) with the same penalty
 function as the online wrapper. Made files are ``.npz`` in ``cache_dir()/datasets/`` with a sidecar ``.json``
 holding their sha256; a file whose checksum or generator version is wrong is regenerated with a message.
 
-CLI: ``python -m tinyoraac.data {list, make NAME|all, info NAME, table, calibrate}``.
+CLI: ``python -m tinyoraac.data {list, make NAME|all|paper, info NAME, table, calibrate}`` (data_cli.py).
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import multiprocessing as mp
@@ -33,15 +34,16 @@ import numpy as np
 
 from . import behavior
 from .behavior import POLICY_DIR, load_policy
-from .envs.mujoco import DATASETS, RiskSpec, dataset_spec, penalty
+from .envs.mujoco import RiskSpec, dataset_spec, penalty
 from .utils import Progress, TinyOraacError, as_generator, atomic_write, cache_dir, write_json
 
-GENERATOR_VERSION = 1   # bump when the way files are made changes: old files are then regenerated
+GENERATOR_VERSION = 2   # bump when the way files are made changes: old files are then regenerated
 NOISE = 0.1             # std of the Gaussian noise added to the behaviour action (then clipped to [-1, 1])
 DEFAULT_SIZE = 200_000
 SHARDS = 2              # episodes are made in 2 independent shards (one seed each), whatever the process count
 FLOAT_KEYS = ("observations", "actions", "next_observations", "rewards")
 BOOL_KEYS = ("terminals", "timeouts")
+INT_KEYS = ("infos/policy",)   # which behaviour policy of a mixture acted (index into metadata["policies"])
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -62,7 +64,9 @@ def validate(ds: dict) -> dict:
             raise TinyOraacError(f"{k!r} has {len(v)} rows but 'observations' has {T}: same T expected")
         if k in BOOL_KEYS + ("risky",) and v.dtype != bool:
             raise TinyOraacError(f"{k!r} must be bool, got {v.dtype}")
-        if k not in BOOL_KEYS + ("risky",) and v.dtype != np.float32:
+        if k in INT_KEYS and not np.issubdtype(v.dtype, np.integer):
+            raise TinyOraacError(f"{k!r} must be an integer array, got {v.dtype}")
+        if k not in BOOL_KEYS + ("risky",) + INT_KEYS and v.dtype != np.float32:
             raise TinyOraacError(f"{k!r} must be float32, got {v.dtype}")
         if v.dtype == np.float32 and not np.all(np.isfinite(v)):
             raise TinyOraacError(f"{k!r} has {np.sum(~np.isfinite(v))} NaN/inf values")
@@ -99,18 +103,6 @@ def relabel(ds: dict, rng, risk: RiskSpec | None = None) -> dict:
     return out
 
 
-def episode_ends(ds: dict) -> np.ndarray:
-    """Index one past the last transition of each episode (the last row closes the last episode)."""
-    ends = np.flatnonzero(ds["terminals"] | ds["timeouts"]) + 1
-    T = len(ds["terminals"])
-    return ends if ends.size and ends[-1] == T else np.append(ends, T)
-
-
-def episode_returns(ds: dict, key: str = "rewards") -> np.ndarray:
-    """Sum of ``ds[key]`` over each episode."""
-    return np.add.reduceat(ds[key].astype(np.float64), np.r_[0, episode_ends(ds)[:-1]])
-
-
 # ---------------------------------------------------------------------------------------------------------------
 # Making a dataset: roll out the behaviour policy in SHARDS independent shards
 # ---------------------------------------------------------------------------------------------------------------
@@ -124,22 +116,39 @@ def _init_worker(env: str, done) -> None:
 
 
 def _shard(args) -> dict:
-    """Roll out whole episodes until at least ``size`` transitions (``make`` cuts only the very last one)."""
+    """Roll out whole episodes until at least ``size`` transitions (``make`` cuts only the very last one).
+
+    A mixture of behaviour policies (``DatasetSpec.policies``) draws each episode's first policy by its share
+    and, with probability ``DatasetSpec.switch`` per step, hands over to another one (drawn by share among the
+    others); which one acted is ``infos/policy`` (its index). One policy draws nothing extra (the same files as
+    before)."""
     name, size, seed_seq, noise = args
-    spec, pol, env = dataset_spec(name), load_policy(name), behavior._ENV
+    spec, env = dataset_spec(name), behavior._ENV
+    pols = [load_policy(p) for p, _ in spec.policies]
+    shares = np.array([w for _, w in spec.policies], np.float64)
     rng = np.random.default_rng(seed_seq)
     S, A, cap = env.observation_space.shape[0], env.action_space.shape[0], size + spec.horizon
     out = {k: np.zeros((cap, S), np.float32) for k in ("observations", "next_observations")}
     out.update(actions=np.zeros((cap, A), np.float32), rewards_bar=np.zeros(cap, np.float32),
                terminals=np.zeros(cap, bool), timeouts=np.zeros(cap, bool),
                **{"infos/qpos": np.zeros((cap, env.model.nq), np.float32),
-                  "infos/qvel": np.zeros((cap, env.model.nv), np.float32)})
+                  "infos/qvel": np.zeros((cap, env.model.nv), np.float32),
+                  "infos/policy": np.zeros(cap, np.int8), "infos/speed": np.zeros(cap, np.float32)})
     t = 0
     while t < size:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
+        k = int(rng.choice(len(pols), p=shares / shares.sum())) if len(pols) > 1 else 0
+        v_star = rng.uniform(*spec.speeds) if spec.speeds else None
         for step in range(spec.horizon):
+            if spec.switch and step and rng.random() < spec.switch:
+                if spec.speeds:                                           # a new target speed
+                    v_star = rng.uniform(*spec.speeds)
+                else:                                                     # hand over to another gait
+                    others = np.delete(np.arange(len(pols)), k)
+                    k = int(rng.choice(others, p=shares[others] / shares[others].sum()))
             out["infos/qpos"][t], out["infos/qvel"][t] = env.data.qpos, env.data.qvel
-            a = np.clip(pol.act(obs) + noise * rng.standard_normal(A), -1.0, 1.0)
+            out["infos/policy"][t], out["infos/speed"][t] = k, v_star or 0.0
+            a = np.clip(pols[k].act(obs, speed=v_star) + noise * rng.standard_normal(A), -1.0, 1.0)
             next_obs, r, terminated, _, _ = env.step(a)
             out["observations"][t], out["actions"][t], out["next_observations"][t] = obs, a, next_obs
             out["rewards_bar"][t], out["terminals"][t] = r, terminated
@@ -160,7 +169,7 @@ def make(name: str, size: int = DEFAULT_SIZE, seed: int = 0, noise: float = NOIS
     import gymnasium
     import mujoco
     spec = dataset_spec(name)
-    pol = load_policy(name)
+    pols = {p: load_policy(p) for p, _ in spec.policies}
     root = np.random.SeedSequence(seed)
     *shard_seeds, reward_seed = root.spawn(SHARDS + 1)
     sizes = [size // SHARDS + (i < size % SHARDS) for i in range(SHARDS)]
@@ -181,8 +190,10 @@ def make(name: str, size: int = DEFAULT_SIZE, seed: int = 0, noise: float = NOIS
     ds["metadata"] = {
         "name": name, "env": spec.env, "env_id": spec.env_id, "level": spec.level, "horizon": spec.horizon,
         "size": size, "seed": seed, "noise": noise, "shards": SHARDS, "generator_version": GENERATOR_VERSION,
-        "policy": {"name": name, "sha256": _sha256(POLICY_DIR / f"{name}.npz"),
-                   **{k: pol.metadata[k] for k in ("return_mean", "iteration", "env_steps", "seed", "command")}},
+        "policies": [{"name": p, "share": w, "sha256": _sha256(POLICY_DIR / f"{p}.npz"),
+                      **{k: pols[p].metadata.get(k) for k in ("return_mean", "iteration", "env_steps", "seed",
+                                                               "command")}} for p, w in spec.policies],
+        "switch": spec.switch, "speeds": list(spec.speeds),
         "risk": spec.risk.to_dict(), "threshold_rule": spec.threshold_rule,
         "versions": {"gymnasium": gymnasium.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__},
         "seconds": round(time.time() - t0, 1)}
@@ -247,8 +258,11 @@ def load(name: str, size: int = DEFAULT_SIZE, seed: int = 0, cache=None, workers
     if path.exists():
         try:
             ds = read(path)
-            if ds["metadata"]["policy"]["sha256"] != _sha256(POLICY_DIR / f"{name}.npz"):
-                raise TinyOraacError(f"{path} was made with another version of the policy {name}.npz")
+            spec, m = dataset_spec(name), ds["metadata"]
+            made = [(p["name"], p["share"], p["sha256"]) for p in m["policies"]] + [m.get("switch"), m.get("speeds")]
+            if made != [(p, w, _sha256(POLICY_DIR / f"{p}.npz")) for p, w in spec.policies] + [spec.switch,
+                                                                                                list(spec.speeds)]:
+                raise TinyOraacError(f"{path} was made with other behaviour policies than the registry's")
             if ds["metadata"]["risk"] != dataset_spec(name).risk.to_dict():
                 raise TinyOraacError(f"{path} was made with other reward parameters than the registry's")
             return ds
@@ -262,50 +276,13 @@ def load(name: str, size: int = DEFAULT_SIZE, seed: int = 0, cache=None, workers
 
 
 from .readers import load_hdf5, load_minari  # noqa: E402,F401  (these import validate/relabel from here)
-from .data_stats import behavior_estimate, describe, markdown_table  # noqa: E402,F401
+from .data_stats import behavior_estimate, describe, episode_ends, episode_returns, markdown_table  # noqa: E402,F401,E501
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# CLI
-# ---------------------------------------------------------------------------------------------------------------
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m tinyoraac.data", description=__doc__.split("\n")[0])
-    p.add_argument("command", choices=["list", "make", "info", "table", "calibrate"],
-                   help="table: the docs/datasets.md tables; calibrate: the threshold rule (data_stats.py)")
-    p.add_argument("name", nargs="?", help="dataset name, or 'all'")
-    p.add_argument("--size", type=int, default=DEFAULT_SIZE, help="transitions (D4RL size: 1000000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the rollouts and of the reward realization")
-    p.add_argument("--cache", default=None, help="folder for the files (default: $TINYORAAC_CACHE/datasets)")
-    p.add_argument("--workers", type=int, default=2, help="rollout processes")
-    p.add_argument("--force", action="store_true", help="regenerate even if a valid file exists")
-    a = p.parse_args(argv)
-    if a.command == "list":
-        for n, s in DATASETS.items():
-            f = dataset_path(n, a.size, a.seed, a.cache)
-            print(f"{n:20s} {s.env_id:15s} horizon {s.horizon}  {s.risk.name} > {s.risk.threshold:g} "
-                  f"penalty {s.risk.penalty:g}  {'[made] ' + str(f) if f.exists() else '[not made]'}")
-        return
-    if a.name is None and a.command not in ("table", "calibrate"):
-        p.error(f"{a.command} needs a dataset name or 'all': {sorted(DATASETS)}")
-    names = list(DATASETS) if a.name in ("all", None) else [dataset_spec(a.name).name]
-    if a.command == "table":
-        print(markdown_table({n: load(n, a.size, a.seed, a.cache, a.workers) for n in names}, seed=a.seed))
-        return
-    for n in names:
-        if a.force:
-            dataset_path(n, a.size, a.seed, a.cache).unlink(missing_ok=True)
-        ds = load(n, a.size, a.seed, a.cache, a.workers)
-        st = ds["metadata"]["stats"]
-        if a.command == "info":
-            print(json.dumps(ds["metadata"], indent=2))
-        elif a.command == "calibrate":
-            from .data_stats import calibrate_threshold
-            thr, rule = calibrate_threshold(ds)
-            print(f"{n}: threshold {thr:g} ({rule}); registry has {ds['metadata']['risk']['threshold']:g}")
-        else:
-            print(f"{n}: {st['transitions']} transitions, {st['episodes']} episodes, risky "
-                  f"{st['risky_fraction']:.2f}, return {st['return_mean']:.1f} (CVaR_0.1 "
-                  f"{st['return_cvar_0.1']:.1f}) -> {dataset_path(n, a.size, a.seed, a.cache)}")
+    """``python -m tinyoraac.data``: the command line (data_cli.py)."""
+    from .data_cli import main as cli
+    cli(argv)
 
 
 if __name__ == "__main__":

@@ -7,50 +7,47 @@
   threshold when it puts 25–90 % ("roughly 30–90 %") of the transitions in the risky region (the paper's premise, Section 5.2:
   "most of the support of the data set lies in the risky region"); otherwise use the median of the risk
   variable over ``next_observations`` (half of the data risky), rounded (0.01 rad / 0.1 m/s).
-- ``tradeoff`` compares what a risky step earns with what it costs: the paper's effect needs risky behaviour
-  that pays on average (see ../shared/FINDINGS.md). Per step, a risky transition earns r̄_risky − r̄_safe more
-  and costs p · 0.1 in expectation; if the cost exceeds the gain, avoiding the risk is also risk-neutral optimal.
+- the trade-off checks (does a risky step pay on average and cost in the tail? does the riskier behaviour have
+  the higher mean and the lower CVaR_0.1?) are in ``tradeoff.py``; ``describe`` records the first.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .envs.mujoco import RiskSpec, paper_risk, risk_variable
+from .envs.mujoco import RiskSpec, dataset_spec, paper_risk, risk_variable
 from .metrics import cvar, mean_std
+from .tradeoff import markdown as tradeoff_markdown, per_step, reference_check
 from .utils import TinyOraacError, as_generator
 
 
-def _episode_returns(ds: dict, key: str) -> np.ndarray:
-    from .data import episode_returns
-    return episode_returns(ds, key)
+def episode_ends(ds: dict) -> np.ndarray:
+    """Index one past the last transition of each episode (the last row closes the last episode)."""
+    ends = np.flatnonzero(ds["terminals"] | ds["timeouts"]) + 1
+    T = len(ds["terminals"])
+    return ends if ends.size and ends[-1] == T else np.append(ends, T)
 
 
-def tradeoff(ds: dict) -> dict:
-    """Reward per step overall, on risky and on safe transitions, and the expected penalty of a risky step."""
-    risk = RiskSpec.from_dict(ds["metadata"]["risk"])
-    r, risky = ds["rewards_bar"].astype(np.float64), ds["risky"]
-    on = float(r[risky].mean()) if risky.any() else None  # None (JSON null) when there is no such step
-    off = float(r[~risky].mean()) if (~risky).any() else None
-    cost = risk.penalty * risk.prob
-    return {"reward_per_step": float(r.mean()), "reward_per_risky_step": on, "reward_per_safe_step": off,
-            "expected_penalty_per_risky_step": cost,
-            "tradeoff": bool(on is not None and off is not None and on - off > cost)}
+def episode_returns(ds: dict, key: str = "rewards") -> np.ndarray:
+    """Sum of ``ds[key]`` over each episode."""
+    return np.add.reduceat(ds[key].astype(np.float64), np.r_[0, episode_ends(ds)[:-1]])
 
 
 def describe(ds: dict) -> dict:
     """Risky fraction, risk-variable quantiles, episode returns (r̄ and stochastic) and the trade-off check."""
     risk = RiskSpec.from_dict(ds["metadata"]["risk"])
     x = risk_variable(risk, ds["next_observations"])
-    ret = _episode_returns(ds, "rewards")
+    ret = episode_returns(ds, "rewards")
     paper = paper_risk(ds["metadata"]["env"], ds["metadata"]["level"])
     return {"transitions": int(len(x)), "episodes": int(len(ret)), "terminals": int(ds["terminals"].sum()),
             "risky_fraction": float(ds["risky"].mean()),
             "risky_fraction_paper_threshold": float(np.mean(risk_variable(paper, ds["next_observations"])
                                                             > paper.threshold)),
             "risk_variable_quantiles": {f"q{q:g}": float(np.quantile(x, q)) for q in (0.1, 0.5, 0.9)},
-            "return_bar_mean": float(_episode_returns(ds, "rewards_bar").mean()),
+            "return_bar_mean": float(episode_returns(ds, "rewards_bar").mean()),
             "return_mean": float(ret.mean()), "return_cvar_0.1": cvar(ret, 0.1),
-            "episode_length_mean": float(len(x) / len(ret)), **tradeoff(ds)}
+            "episode_length_mean": float(len(x) / len(ret)),
+            "episodes_full": float(np.mean(np.diff(np.r_[0, episode_ends(ds)]) == ds["metadata"]["horizon"])),
+            "tradeoff": per_step(ds) if 0 < ds["risky"].mean() < 1 else None}
 
 
 def calibrate_threshold(ds: dict, lo: float = 0.25, hi: float = 0.9) -> tuple[float, str]:
@@ -85,13 +82,12 @@ def behavior_estimate(ds: dict, rng, n_boot: int = 10, chunk: int | None = None,
             "n_chunks": n, "chunk": chunk, "n_boot": n_boot}
 
 
-def markdown_table(datasets: dict, seed: int = 0) -> str:
-    """The README tables (risk set-up and behaviour returns; trade-off check) for ``{name: dataset}``."""
+def markdown_table(datasets: dict, seed: int = 0, episodes: int = 500) -> str:
+    """The docs/datasets.md tables for ``{name: dataset}``: risk set-up and behaviour returns; the per-step
+    trade-off; the reference check of the two-gait datasets (``episodes`` each)."""
     rows = ["| dataset | risk event (threshold rule) | penalty | risky fraction (at paper threshold) | "
-            "behaviour return, episodes: mean / CVaR_0.1 | appendix estimate (chunks, 10 bootstraps): mean / "
+            "behaviour episodes: mean / CVaR_0.1, full length | appendix estimate (chunks, 10 bootstraps): mean / "
             "CVaR_0.1 | size (episodes) |", "|---|---|---|---|---|---|---|"]
-    trade = ["| dataset | r̄ per step | r̄ per risky step | r̄ per safe step | gain of a risky step (risky − safe) | "
-             "expected penalty per risky step | risky steps pay on average? |", "|---|---|---|---|---|---|---|"]
     for name, ds in datasets.items():
         st, risk = describe(ds), RiskSpec.from_dict(ds["metadata"]["risk"])
         est = behavior_estimate(ds, np.random.default_rng(seed))
@@ -99,15 +95,10 @@ def markdown_table(datasets: dict, seed: int = 0) -> str:
         rule = ds["metadata"].get("threshold_rule", "paper")
         rows.append(f"| {name} | {var} > {risk.threshold:g} ({rule}) | {risk.penalty:g}·B_{risk.prob:g} | "
                     f"{st['risky_fraction']:.2f} ({st['risky_fraction_paper_threshold']:.2f}) | "
-                    f"{st['return_mean']:.0f} / {st['return_cvar_0.1']:.0f} | "
+                    f"{st['return_mean']:.0f} / {st['return_cvar_0.1']:.0f}, {st['episodes_full']:.0%} | "
                     f"{est['mean']['mean']:.0f} ± {est['mean']['std']:.0f} / "
                     f"{est['cvar_0.1']['mean']:.0f} ± {est['cvar_0.1']['std']:.0f} | "
                     f"{st['transitions']} ({st['episodes']}) |")
-        on, off = (f"{v:.2f}" if v is not None else "–" for v in (st["reward_per_risky_step"],
-                                                                   st["reward_per_safe_step"]))
-        gain = (f"{st['reward_per_risky_step'] - st['reward_per_safe_step']:.2f}"
-                if st["reward_per_risky_step"] is not None and st["reward_per_safe_step"] is not None else "–")
-        trade.append(f"| {name} | {st['reward_per_step']:.2f} | {on} | {off} | {gain} | "
-                     f"{st['expected_penalty_per_risky_step']:.1f} | "
-                     f"{'yes' if st['tradeoff'] else 'no'} |")
-    return "\n".join(rows) + "\n\n" + "\n".join(trade) + "\n"
+    steps = {n: per_step(ds) for n, ds in datasets.items() if 0 < ds["risky"].mean() < 1}
+    checks = {n: reference_check(n, episodes) for n in datasets if dataset_spec(n).reference}
+    return "\n".join(rows) + "\n\n" + tradeoff_markdown(steps, checks)

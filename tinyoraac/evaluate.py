@@ -18,6 +18,10 @@ import numpy as np
 from .metrics import summarize
 from .utils import TinyOraacError
 
+# Episode seeds of the offline protocol (offline.py): training-time evaluations, final evaluations (+1000 per
+# training seed); the reference check of the datasets (tradeoff.py) uses the final ones.
+EVAL_SEED, FINAL_SEED = 100_000, 200_000
+
 
 def rollouts(envs: Sequence, policy: Callable[[np.ndarray], np.ndarray], seed: int = 0,
              max_steps: int | None = None, record: bool = False, gamma: float | None = None) -> dict:

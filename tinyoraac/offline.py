@@ -32,9 +32,8 @@ import numpy as np
 
 from . import checkpoint, data, evaluate, nn, oraac
 from .envs.mujoco import dataset_spec, make_env
+from .evaluate import EVAL_SEED, FINAL_SEED  # the episode seeds of the protocol
 from .utils import DivergenceError, TinyOraacError, TrainingInterrupted, parse_settings, write_json
-
-EVAL_SEED, FINAL_SEED = 100_000, 200_000   # episode seeds: training-time evaluations / final evaluations
 
 
 @dataclass
@@ -49,7 +48,7 @@ class OfflineConfig:
     eval_every: int | None = None          # gradient steps between evaluations (None: steps / 20)
     eval_episodes: int = 20                # episodes per training-time evaluation (paper: 20)
     final_episodes: int = 100              # episodes of the final evaluation (paper: 100)
-    lam: float | None = None               # λ (None: paper's, 0.5 for halfcheetah-medium, else 0.25)
+    lam: float | None = None               # λ (None: 0.5 for halfcheetah-medium-paper, else 0.25)
     data_size: int = data.DEFAULT_SIZE     # transitions of the dataset
     data_seed: int = 0                     # seed the dataset was made with
     agent: dict = field(default_factory=dict)  # further oraac.Config overrides, e.g. {"gamma": 0.9}
@@ -70,15 +69,22 @@ class OfflineConfig:
 
     @property
     def default_lam(self) -> float:
-        """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25."""
-        return 0.5 if self.dataset == "halfcheetah-medium" else 0.25
+        """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25.
+
+        On the trade-off design's halfcheetah-medium λ = 0.5 lets the actor leave the data (the cheetah stands
+        still; docs/datasets.md), so 0.5 applies to the paper-penalty data only."""
+        return 0.5 if self.dataset == "halfcheetah-medium-paper" else 0.25
 
     def resolved(self) -> dict:
-        """Every setting of the run, with the defaults filled in (what results.json records)."""
+        """Every setting of the run, with the defaults filled in (what results.json records), and the dataset's
+        design (risk spec, behaviour policies): a run on a redesigned dataset of the same name is another run."""
         steps = self.steps or BUDGETS[self.preset]["steps"]
         lam = self.lam if self.lam is not None else self.default_lam
+        spec = dataset_spec(self.dataset)
+        design = {"risk": spec.risk.to_dict(), "policies": [list(p) for p in spec.policies],
+                  "switch": spec.switch, "speeds": list(spec.speeds)}
         return {**dataclasses.asdict(self), "steps": steps, "lam": lam,
-                "eval_every": self.eval_every or max(1, steps // 20)}
+                "eval_every": self.eval_every or max(1, steps // 20), "design": design}
 
     def agent_config(self) -> oraac.Config:
         """The oraac.Config of this run (sizes from the preset, the algorithm's variant, the overrides)."""
@@ -225,12 +231,18 @@ def run(cfg: OfflineConfig, out: str | Path | None = None, dataset: dict | None 
     return results
 
 
-def _resumed_config(folder) -> OfflineConfig:
-    """The settings an interrupted run saved in ``folder/run.json``."""
+def saved_config(folder) -> OfflineConfig:
+    """The settings a run saved in ``folder/run.json``; an error if its dataset has been redesigned since."""
     try:
-        return OfflineConfig(**json.loads((Path(folder) / "run.json").read_text()))
+        saved = json.loads((Path(folder) / "run.json").read_text())
     except OSError:
-        raise TinyOraacError(f"--resume {folder}: no run.json there; is it a run folder?") from None
+        raise TinyOraacError(f"{folder}: no run.json there; is it a run folder?") from None
+    design = saved.pop("design", None)
+    cfg = OfflineConfig(**saved)
+    if design is not None and json.loads(json.dumps(cfg.resolved()["design"])) != design:
+        raise TinyOraacError(f"{folder} was trained on an earlier design of {cfg.dataset} (risk or behaviour "
+                             f"policies differ from the registry's); start a new run in another folder")
+    return cfg
 
 
 def main(argv=None) -> None:
@@ -257,7 +269,7 @@ def main(argv=None) -> None:
     except TinyOraacError as e:
         p.error(str(e))
     try:
-        cfg = _resumed_config(a.resume) if a.resume else OfflineConfig(
+        cfg = saved_config(a.resume) if a.resume else OfflineConfig(
             dataset=a.dataset, algo=a.algo, distortion=a.distortion, seed=a.seed, preset=a.preset, steps=a.steps,
             eval_every=a.eval_every, eval_episodes=a.eval_episodes, final_episodes=a.final_episodes, lam=a.lam,
             data_size=a.data_size, agent=agent)

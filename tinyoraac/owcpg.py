@@ -49,11 +49,10 @@ def train_offline(cfg, dataset: dict, evaluate_fn, checkpoint_dir=None, checkpoi
 
 def load_run(folder, which: str = "selected"):
     """The trained state of an ``offline.run`` folder (``run.json`` and ``selected.npz`` or ``final.npz``)."""
-    import json
     from pathlib import Path
 
     from . import nn, offline
-    cfg = offline.OfflineConfig(**json.loads((Path(folder) / "run.json").read_text()))
+    cfg = offline.saved_config(folder)
     saved = nn.load(Path(folder) / f"{which}.npz")
     S, A = saved["s_mean"].shape[0], saved["params"]["actor"][-1]["W"].shape[1]
     state = wcpg.init(offline_config(cfg), S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"], saved["s_std"])

@@ -28,7 +28,7 @@ import os  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from . import offline  # noqa: E402
-from .envs.mujoco import DATASETS  # noqa: E402
+from .envs.mujoco import MAIN_DATASETS  # noqa: E402
 from .metrics import mean_std  # noqa: E402
 from .utils import TinyOraacError, atomic_write, parse_settings, write_json  # noqa: E402
 
@@ -203,7 +203,7 @@ def markdown(table: dict) -> str:
     """Table 1's layout: a block per dataset, cells "ours (paper)" as mean (std) over seeds."""
     lines = []
     for name, rows in table.items():
-        env, level = name.split("-")
+        env, level = name.split("-")[:2]
         paper = PAPER.get(env, {}).get(level, {})
         lines += [f"\n**{name}** (selected checkpoint, fresh evaluation episodes; n = seeds)\n",
                   "| algorithm | n | CVaR_0.1 | paper | Mean | paper | Duration | paper | final CVaR_0.1 | final Mean |",
@@ -220,7 +220,8 @@ def markdown(table: dict) -> str:
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m tinyoraac.table", description=__doc__.splitlines()[0])
-    p.add_argument("--datasets", nargs="*", default=list(DATASETS), help="dataset names (default: all six)")
+    p.add_argument("--datasets", nargs="*", default=list(MAIN_DATASETS),
+                   help="dataset names (default: Table 1's six; the paper's penalties: NAME-paper)")
     p.add_argument("--rows", nargs="*", default=list(ROWS), help=f"rows (default: all of {list(ROWS)})")
     p.add_argument("--distortion", nargs="*", default=[], metavar="SPEC",
                    help="add an O-RAAC row per distortion (cvar:0.3, my_risk.py:fn, module:fn)")

@@ -1,11 +1,18 @@
 """The paper's stochastic-reward MuJoCo tasks (Section 5.2) as gymnasium wrappers, and the one penalty function.
 
-    HalfCheetah:      R = r̄ − 70 · 1{v > v̄} · B_0.1        v = forward velocity = obs[8] = qvel[0]
-    Hopper/Walker2d:  R = r̄ − p · 1{|θ| > θ̄} · B_0.1       θ = torso pitch = obs[1] = qpos[2]
+    R = r̄ − c · 1{x > x̄} · B_p        (the paper's form, eq. 1's reward; B_p a Bernoulli(p) draw)
 
-r̄ is gymnasium's ``*-v5`` reward and B_0.1 a Bernoulli(0.1) draw. Episodes last 200 steps (HalfCheetah) or
-500 steps (Hopper, Walker2d); falling ends Hopper/Walker2d episodes exactly as in gymnasium (|θ| > 0.2 and
-|θ| > 1.0 respectively, i.e. 2 θ̄ with the paper's thresholds).
+The paper's risk variables x are the forward velocity v = qvel[0] for HalfCheetah and the torso pitch |θ| =
+|qpos[2]| for Hopper and Walker2d, with p = 0.1. Two designs use that form (docs/datasets.md, "The risk design"):
+
+  * Table 1's datasets (``MAIN_DATASETS``, e.g. ``hopper-medium``): the forward velocity for all three envs,
+    with c, p and v̄ chosen so that a risky step pays on average but costs in the tail (the pitch gives no lever
+    on our Hopper and Walker2d gaits: a faster gait is not a more tilted one);
+  * the paper's penalties (``PAPER_DATASETS``, e.g. ``hopper-medium-paper``): the first session's data, kept
+    with the paper's c, p and x̄ (a calibrated x̄ where the paper's leaves the data all on one side).
+
+r̄ is gymnasium's ``*-v5`` reward. Episodes last 200 steps (HalfCheetah) or 500 steps (Hopper, Walker2d);
+falling ends Hopper/Walker2d episodes exactly as in gymnasium.
 
 **Convention.** The risk event of a transition (s, a, s') is judged on s' = ``next_obs``, the state the step
 reached: the penalty is for *being* too fast or too tilted after acting, so the last transition of an episode
@@ -14,8 +21,7 @@ the online wrapper (``StochasticReward``) and the offline relabelling (``tinyora
 with one uniform draw u per transition, taken in order from a ``np.random.Generator`` (B = 1{u < prob}), so the
 same generator gives the same rewards online and offline.
 
-``DATASETS`` maps each dataset name to its env id, horizon and risk spec; see ``docs/datasets.md`` for why a
-threshold differs from the paper's (our behaviour gaits are not D4RL's).
+``DATASETS`` maps each dataset name to its env id, horizon, risk spec and behaviour policies.
 """
 from __future__ import annotations
 
@@ -32,8 +38,9 @@ from ..utils import TinyOraacError
 ENV_IDS = {"halfcheetah": "HalfCheetah-v5", "hopper": "Hopper-v5", "walker2d": "Walker2d-v5"}
 HORIZONS = {"halfcheetah": 200, "hopper": 500, "walker2d": 500}
 # Where the risk variable sits in the v5 observation (checked against qpos / qvel in tests/test_mujoco_env.py).
-VELOCITY_INDEX = 8   # HalfCheetah: obs = [qpos[1:] (8), qvel (9)] → obs[8] = qvel[0], the forward velocity
-PITCH_INDEX = 1      # Hopper, Walker2d: obs = [qpos[1:], qvel] → obs[1] = qpos[2], the torso pitch
+# obs = [qpos[1:], qvel]: the forward velocity qvel[0] follows the nq − 1 positions; the pitch is qpos[2].
+VELOCITY_INDEX = {"halfcheetah": 8, "hopper": 5, "walker2d": 8}
+PITCH_INDEX = 1      # Hopper, Walker2d: obs[1] = qpos[2], the torso pitch
 RISK_STREAM = 7      # generator of the wrapper's Bernoulli draws: default_rng([reset seed, RISK_STREAM])
 
 
@@ -68,7 +75,7 @@ class RiskSpec:
 def paper_risk(env: str, level: str = "medium") -> RiskSpec:
     """The paper's reward parameters (Section 5.2) for ``env`` and ``level`` ("medium" or "expert")."""
     if env == "halfcheetah":
-        return RiskSpec(VELOCITY_INDEX, 4.0 if level == "medium" else 10.0, 70.0, name="forward velocity")
+        return RiskSpec(VELOCITY_INDEX[env], 4.0 if level == "medium" else 10.0, 70.0, name="forward velocity")
     if env == "hopper":
         return RiskSpec(PITCH_INDEX, 0.1, 50.0, two_sided=True, name="pitch")
     if env == "walker2d":
@@ -138,33 +145,76 @@ class StochasticReward(gym.Wrapper):
 # ---------------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DatasetSpec:
-    name: str          # e.g. "hopper-medium"
-    env: str           # hopper | walker2d | halfcheetah
-    level: str         # medium | expert (also the shipped policy tinyoraac/policies/{env}-{level}.npz)
-    env_id: str        # gymnasium id
-    horizon: int       # steps per episode
-    risk: RiskSpec     # reward parameters used for this dataset
-    threshold_rule: str  # "paper" or how the threshold was calibrated (docs/datasets.md)
+    name: str            # e.g. "hopper-medium"
+    env: str             # hopper | walker2d | halfcheetah
+    level: str           # medium | expert
+    env_id: str          # gymnasium id
+    horizon: int         # steps per episode
+    risk: RiskSpec       # reward parameters used for this dataset
+    threshold_rule: str  # how the reward parameters were chosen (docs/datasets.md)
+    policies: tuple      # ((policy name, share of the episodes), ...): the behaviour, in tinyoraac/policies/
+    variant: str = ""    # "": Table 1's datasets; "paper": the paper's penalties on the first data (one policy each)
+    switch: float = 0.0  # per-step probability of a change: to the other gait, or a new target speed (0: never)
+    speeds: tuple = ()   # (lo, hi): the target speeds v* a speed-knob policy is driven at (uniform; () for none)
+
+    @property
+    def reference(self) -> tuple:
+        """The safer and the riskier behaviour the data contain, ((policy, v* or None), ...): the two gaits of a
+        mixture, or the knob policy at its lowest and highest target speed; () for one plain policy."""
+        if self.speeds:
+            return tuple((self.policies[0][0], v) for v in self.speeds)
+        return tuple((p, None) for p, _ in self.policies) if len(self.policies) == 2 else ()
 
 
-def _spec(env: str, level: str, threshold: float | None = None, rule: str = "paper") -> DatasetSpec:
+def _paper(env: str, level: str, threshold: float | None = None, rule: str = "paper") -> DatasetSpec:
+    """The first datasets: one ARS policy, the paper's penalty (thresholds calibrated where the paper's is empty)."""
     risk = paper_risk(env, level)
     if threshold is not None:
         risk = RiskSpec(**{**risk.to_dict(), "threshold": threshold})
-    return DatasetSpec(f"{env}-{level}", env, level, ENV_IDS[env], HORIZONS[env], risk, rule)
+    return DatasetSpec(f"{env}-{level}-paper", env, level, ENV_IDS[env], HORIZONS[env], risk, rule,
+                       ((f"{env}-{level}", 1.0),), "paper")
 
 
-# Thresholds: the paper's where it puts 25–90 % of our behaviour data in the risky region, else the median of
-# the risk variable over the data's next_observations (``data_stats.calibrate_threshold``; measured on the
-# 200k-transition, seed-0 datasets of the shipped policies with `python -m tinyoraac.data calibrate all`).
-DATASETS = {s.name: s for s in [
-    _spec("halfcheetah", "medium"),                                        # v > 4: 29 % risky
-    _spec("halfcheetah", "expert", 5.7, "median (paper's v̄ = 10: 0 % risky)"),
-    _spec("hopper", "medium", 0.03, "median (paper's θ̄ = 0.1: 2 % risky)"),
-    _spec("hopper", "expert"),                                             # |θ| > 0.1: 67 % risky
-    _spec("walker2d", "medium", 0.15, "median (paper's θ̄ = 0.5: 12 % risky)"),
-    _spec("walker2d", "expert", 0.21, "median (paper's θ̄ = 0.5: 6 % risky)"),
+def _tradeoff(env: str, level: str, cautious: str, bold: str, threshold: float, penalty: float, prob: float,
+              switch: float = 0.02, rule: str = "design") -> DatasetSpec:
+    """A cautious and a bold gait (policy names), each episode starting with either and handing over to the
+    other with probability ``switch`` per step; R = r̄ − penalty · 1{v > threshold} · B_prob on the forward
+    velocity v, chosen so that the bold gait's risky steps pay on average and cost in the tail."""
+    risk = RiskSpec(VELOCITY_INDEX[env], threshold, penalty, prob, name="forward velocity")
+    return DatasetSpec(f"{env}-{level}", env, level, ENV_IDS[env], HORIZONS[env], risk, rule,
+                       ((cautious, 0.5), (bold, 0.5)), switch=switch)
+
+
+def _knob(env: str, level: str, policy: str, speeds: tuple, threshold: float, penalty: float, prob: float,
+          switch: float = 0.01, rule: str = "design") -> DatasetSpec:
+    """A speed-knob policy driven at target speeds v* drawn uniformly in ``speeds``, a new one with probability
+    ``switch`` per step; the same reward form as ``_tradeoff``."""
+    risk = RiskSpec(VELOCITY_INDEX[env], threshold, penalty, prob, name="forward velocity")
+    return DatasetSpec(f"{env}-{level}", env, level, ENV_IDS[env], HORIZONS[env], risk, rule, ((policy, 1.0),),
+                       switch=switch, speeds=tuple(speeds))
+
+
+# Table 1's datasets (docs/datasets.md, "The risk design"): penalties that make a trade-off between the gaits.
+MAIN_DATASETS = {s.name: s for s in [
+    _tradeoff("halfcheetah", "medium", "halfcheetah-cap1", "halfcheetah-cap3", 3.0, 75.0, 0.02),
+    _tradeoff("halfcheetah", "expert", "halfcheetah-cap3", "halfcheetah-expert", 5.0, 75.0, 0.03),
+    _knob("hopper", "medium", "hopper-knob", (0.8, 2.4), 1.6, 28.0, 0.02),
+    _knob("hopper", "expert", "hopper-knob", (1.6, 2.4), 1.6, 23.0, 0.02),
+    _knob("walker2d", "medium", "walker2d-knob", (1.4, 2.6), 2.0, 34.0, 0.02),
+    _knob("walker2d", "expert", "walker2d-knob", (1.4, 2.6), 1.8, 65.0, 0.01),   # medium's behaviour (docs)
 ]}
+# The paper's penalties on the first session's data. Thresholds: the paper's where it puts 25–90 % of the data in
+# the risky region, else the median of the risk variable over the data's next_observations
+# (``data_stats.calibrate_threshold``; `python -m tinyoraac.data calibrate all`).
+PAPER_DATASETS = {s.name: s for s in [
+    _paper("halfcheetah", "medium"),                                        # v > 4: 29 % risky
+    _paper("halfcheetah", "expert", 5.7, "median (paper's v̄ = 10: 0 % risky)"),
+    _paper("hopper", "medium", 0.03, "median (paper's θ̄ = 0.1: 2 % risky)"),
+    _paper("hopper", "expert"),                                             # |θ| > 0.1: 67 % risky
+    _paper("walker2d", "medium", 0.15, "median (paper's θ̄ = 0.5: 12 % risky)"),
+    _paper("walker2d", "expert", 0.21, "median (paper's θ̄ = 0.5: 6 % risky)"),
+]}
+DATASETS = {**MAIN_DATASETS, **PAPER_DATASETS}
 
 
 def dataset_spec(name: str) -> DatasetSpec:
