@@ -159,3 +159,34 @@ def test_evaluation_keeps_the_best_checkpoint():
                        evaluate=lambda act: {"cvar_0.1": next(scores), "mean": 0.0}, progress=False)
     assert [e["step"] for e in hist["evals"]] == [2, 4, 6]
     assert hist["best"]["step"] == 4 and hist["best"]["metrics"]["cvar_0.1"] == 5.0
+
+
+def test_best_of_n_action_choice_against_a_loop_over_the_candidates():
+    """``n_action_samples`` > 1 (BCQ's rule, not the paper's): ``choose`` returns, per state, the candidate
+    π(s, D(s, z_i)) of highest distorted critic value, as a plain loop over the candidates finds it; ``act``
+    with n = 1 is the paper's π(s, mode of the VAE), and with n > 1 it is deterministic."""
+    from tinyoraac.actor import policy
+    from tinyoraac.critic import critic
+    from tinyoraac.vae import decode, latent_dim
+    cfg = oraac.Config(n_action_samples=5, seed=3, **TINY)
+    state = oraac.init(cfg, 2, 1, -1, 1, np.random.default_rng(3))
+    s = np.random.default_rng(4).normal(size=(7, 2)).astype("f4")
+    z = oraac.act_latents(state)
+    assert z.shape == (5, latent_dim(state.params["vae"])) and np.all(z[0] == 0)   # z = 0 first, then fixed draws
+    K = cfg.n_actor_quantiles
+    tau = cfg.distortion((np.arange(K) + 0.5) / K).astype("f4")
+    expected = []
+    for i in range(len(s)):
+        si = s[i:i + 1]
+        cands = [policy(state.params["actor"], si, decode(state.params["vae"], si, z[j:j + 1], state.low,
+                                                          state.high), cfg.lam, state.low, state.high)
+                 for j in range(len(z))]
+        values = [critic(state.params["critic"], si, c, tau[None]).mean() for c in cands]
+        expected.append(cands[int(np.argmax(values))][0])
+    got = oraac.choose(state, state.params["actor"], state.params["critic"], s, z)
+    np.testing.assert_allclose(got, np.array(expected), rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(oraac.act(state, s), got)            # act = choose on the fixed latents
+    one = oraac.init(oraac.Config(seed=3, **TINY), 2, 1, -1, 1, np.random.default_rng(3))
+    from tinyoraac.vae import mode
+    np.testing.assert_allclose(oraac.act(one, s), policy(one.params["actor"], s, mode(one.params["vae"], s, -1, 1),
+                                                         one.config.lam, one.low, one.high), rtol=1e-6)

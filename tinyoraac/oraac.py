@@ -28,7 +28,7 @@ from .actor import init_actor, policy
 from .critic import critic, critic_loss, init_critic
 from .nn import F32, Adam, agent_mean, polyak, tree_copy
 from .utils import TinyOraacError, as_generator, uniform
-from .vae import init_vae, mode, sample, vae_loss
+from .vae import PRIOR_CLIP, decode, init_vae, latent_dim, mode, sample, vae_loss
 
 
 @dataclass
@@ -49,6 +49,7 @@ class Config:
     n_target_quantiles: int = 32                   # N', target quantile levels τ'
     n_actor_quantiles: int = 8                     # K, distorted levels of the actor loss (eq. 4)
     actor_every: int = 1                           # the actor (and its target) steps on every this-many-th update
+    n_action_samples: int = 1                      # 1: one b ~ VAE(s) (the paper); n > 1: BCQ's best of n (``choose``)
     kappa: float = 1.0                             # κ of the quantile Huber loss (eq. 2)
     critic_width: int = 64                         # d, embedding width of ψ_s, ψ_a, m_sa, ψ_τ
     critic_f_hidden: int = 32                      # hidden units of the critic's head f
@@ -92,7 +93,7 @@ class Config:
         if not 0 <= self.gamma <= 1 or not 0 < self.mu <= 1:
             raise TinyOraacError(f"need 0 ≤ gamma ≤ 1 and 0 < mu ≤ 1, got gamma={self.gamma}, mu={self.mu}")
         for name in ("batch_size", "n_quantiles", "n_target_quantiles", "n_actor_quantiles", "critic_width",
-                     "actor_every"):
+                     "actor_every", "n_action_samples"):
             if int(getattr(self, name)) < 1:
                 raise TinyOraacError(f"{name} must be at least 1, got {getattr(self, name)}")
         self.distortion = distortions.get(self.distortion)  # checked once, here
@@ -136,6 +137,32 @@ def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None
 def _behaviour(state: TrainState, params_vae, s, rng):
     """b ~ VAE(s) for the perturbation actor; None for RAAC."""
     return sample(params_vae, s, rng, state.low, state.high) if state.config.use_vae else None
+
+
+def choose(state: TrainState, actor, critic_params, s, z):
+    """BCQ's rule (Fujimoto et al. 2019), with the distorted critic: of n candidate actions per state,
+    a_i = π(s, b_i) with b_i = D(s, z_i) for the latents z (n, L), the one of highest D(Z(s, a_i)) (eq. 5), the
+    distortion's expectation taken on K midpoints u_k = (k + ½)/K. s (B, S) -> (B, A). Not in the paper, whose
+    actor perturbs one b; ``n_action_samples`` = 1 leaves it out."""
+    cfg = state.config
+    n, B = len(z), len(s)
+    s_n = np.repeat(s, n, axis=0)                                                  # (B·n, S)
+    b = decode(state.params["vae"], s_n, np.tile(z, (B, 1)), state.low, state.high)  # (B·n, A)
+    a = policy(actor, s_n, b, cfg.lam, state.low, state.high)                     # (B·n, A)
+    K = cfg.n_actor_quantiles
+    tau = cfg.distortion(((np.arange(K) + 0.5) / K).astype(F32)).astype(F32)       # (K,)
+    risk = critic(critic_params, s_n, a, np.broadcast_to(tau, (B * n, K))).mean(-1)  # (B·n,) ≈ D(Z(s, a_i))
+    best = np.argmax(risk.reshape(B, n), axis=1)                                   # (B,)
+    return a.reshape(B, n, -1)[np.arange(B), best]
+
+
+def act_latents(state: TrainState) -> np.ndarray:
+    """The n latents ``act`` decodes: z = 0 (the decoder's most typical b) and n − 1 fixed draws of the
+    clipped prior (seed 0), so that acting is deterministic."""
+    n, L = state.config.n_action_samples, latent_dim(state.params["vae"])
+    z = np.clip(np.random.default_rng(0).standard_normal((n, L)), -PRIOR_CLIP, PRIOR_CLIP).astype(F32)
+    z[0] = 0.0
+    return z
 
 
 def _value(x):
@@ -190,8 +217,13 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
         metrics["vae_loss"] = _step(state, "vae", vae_loss, s, a, eps, state.low, state.high)
     if not cfg.imitation_only:
         # 2. the critic, with the Bellman target computed here, outside the differentiated loss
-        b2 = _behaviour(state, p.get("vae"), s2, rng)
-        a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)             # (B, A)
+        if cfg.use_vae and cfg.n_action_samples > 1:   # BCQ: the best of n perturbed VAE samples
+            z2 = np.clip(rng.standard_normal((cfg.n_action_samples, latent_dim(p["vae"]))), -PRIOR_CLIP,
+                         PRIOR_CLIP).astype(F32)                                                # (n, L)
+            a2 = choose(state, state.targets["actor"], state.targets["critic"], s2, z2)        # (B, A)
+        else:
+            b2 = _behaviour(state, p.get("vae"), s2, rng)
+            a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)         # (B, A)
         tau2 = uniform(rng, (B, cfg.n_target_quantiles))                                       # (B, N')
         z2 = critic(state.targets["critic"], s2, a2, tau2)                                     # (B, N')
         g = batch["g"] if "g" in batch else cfg.gamma * (1.0 - d)   # (B,) bootstrap discount (n-step: γ^m (1 − d))
@@ -219,6 +251,9 @@ def act(state: TrainState, s, rng: np.random.Generator | None = None) -> np.ndar
     s = ((s[None] if single else s) - state.s_mean) / state.s_std
     cfg, p = state.config, state.params
     b = None
+    if cfg.use_vae and cfg.n_action_samples > 1 and not cfg.imitation_only and rng is None:
+        a = choose(state, p["actor"], p["critic"], s, act_latents(state))
+        return a[0] if single else a
     if cfg.use_vae:
         b = mode(p["vae"], s, state.low, state.high) if rng is None else sample(p["vae"], s, rng, state.low,
                                                                                   state.high)
