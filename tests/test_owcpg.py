@@ -73,7 +73,7 @@ def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
 
 
 def test_offline_config_is_o_wcpg_with_the_runs_budget():
-    cfg = offline.OfflineConfig(dataset="halfcheetah-medium", algo="o-wcpg", agent={"alpha": 0.25}).agent_config()
+    cfg = offline.OfflineConfig(dataset="halfcheetah-medium-paper", algo="o-wcpg", agent={"alpha": 0.25}).agent_config()
     assert isinstance(cfg, wcpg.Config) and cfg.use_vae and cfg.alpha == 0.25
     assert cfg.lam == 0.5 and cfg.gamma == 0.9 and cfg.steps == offline.BUDGETS["cpu"]["steps"]  # the paper's λ, the CPU budget
     assert offline.label(offline.OfflineConfig(algo="o-wcpg")) == "O-WCPG"

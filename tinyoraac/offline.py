@@ -13,23 +13,13 @@ if __name__ == "__main__":
     process.start()  # one BLAS thread, glibc keeps freed memory: before NumPy is imported
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 from .data import DEFAULT_SIZE  # noqa: E402
 from .experiments.offline import *  # noqa: E402,F401,F403  (the run's names, for ``from tinyoraac import offline``)
-from .experiments.offline import ALGORITHMS, BUDGETS, OfflineConfig, label, run  # noqa: E402
+from .experiments.offline import ALGORITHMS, BUDGETS, OfflineConfig, label, run, saved_config  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .utils import DivergenceError, TinyOraacError, TrainingInterrupted, parse_settings  # noqa: E402
-
-
-def _resumed_config(folder) -> OfflineConfig:
-    """The settings an interrupted run saved in ``folder/run.json``."""
-    try:
-        return OfflineConfig(**json.loads((Path(folder) / "run.json").read_text()))
-    except OSError:
-        raise TinyOraacError(f"--resume {folder}: no run.json there; is it a run folder?") from None
 
 
 def main(argv=None) -> None:
@@ -56,7 +46,7 @@ def main(argv=None) -> None:
     except TinyOraacError as e:
         p.error(str(e))
     try:
-        cfg = _resumed_config(a.resume) if a.resume else OfflineConfig(
+        cfg = saved_config(a.resume) if a.resume else OfflineConfig(
             dataset=a.dataset, algo=a.algo, distortion=a.distortion, seed=a.seed, preset=a.preset, steps=a.steps,
             eval_every=a.eval_every, eval_episodes=a.eval_episodes, final_episodes=a.final_episodes, lam=a.lam,
             data_size=a.data_size, agent=agent)

@@ -3,7 +3,8 @@
 One update (Algorithm 1, one iteration of the loop) on a batch of B transitions (s, a, r, s', d):
   1. VAE step on L_VAE (eq. 10);
   2. critic step on L_critic (eq. 4), the target r + γ(1 − d) Z_{w'}(s', π_{θ'}(s'); τ') computed outside the
-     differentiated function (the stop-gradient), with b' ~ VAE(s') for the target actor;
+     differentiated function (the stop-gradient), with b' ~ VAE(s') for the target actor (or, with
+     ``n_action_samples`` = n > 1, BCQ's best of n perturbed samples by the distorted target critic, ``choose``);
   3. actor step on L_actor (eq. 5) ≈ −(1/K) Σ_k Z_w(s, π_θ(s); β(u_k)) (eq. 6), b ~ VAE(s);
   4. soft updates w' ← μw + (1 − μ)w', θ' ← μθ + (1 − μ)θ'.
 With ``actor_every`` = k > 1, steps 3 and θ' run on every k-th update only (TD3's delayed policy updates).
@@ -30,7 +31,7 @@ from .critic import critic, critic_loss, init_critic
 from .nn import F32, mean, polyak
 from .training import loop
 from .utils import TinyOraacError, as_generator, uniform
-from .vae import behaviour, init_vae, latent_dim, sample, vae_loss
+from .vae import PRIOR_CLIP, behaviour, decode, init_vae, latent_dim, sample, vae_loss
 
 
 @dataclass
@@ -41,6 +42,7 @@ class Config(PerturbationConfig):
     n_quantiles: int = 32                          # N, quantile levels τ of the critic loss
     n_target_quantiles: int = 32                   # N', target quantile levels τ'
     n_actor_quantiles: int = 8                     # K, distorted levels of the actor loss (eq. 6)
+    n_action_samples: int = 1                      # 1: one b ~ VAE(s) (the paper); n > 1: BCQ's best of n (``choose``)
     kappa: float = 1.0                             # κ of the quantile Huber loss (eq. 3)
     critic_width: int = 64                         # d, embedding width of ψ_s, ψ_a, m_sa, ψ_τ
     critic_f_hidden: int = 32                      # hidden units of the critic's head f
@@ -62,7 +64,8 @@ class Config(PerturbationConfig):
         super().__post_init__()
         if not self.kappa > 0:
             raise TinyOraacError(f"kappa must be positive, got {self.kappa}")
-        at_least_one(self, "n_quantiles", "n_target_quantiles", "n_actor_quantiles", "critic_width")
+        at_least_one(self, "n_quantiles", "n_target_quantiles", "n_actor_quantiles", "critic_width",
+                     "n_action_samples")
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
 
 
@@ -80,6 +83,32 @@ def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None
 def _behaviour(state: TrainState, params_vae, s, rng):
     """b ~ VAE(s) for the perturbation actor; None for RAAC."""
     return sample(params_vae, s, rng, state.low, state.high) if state.config.use_vae else None
+
+
+def choose(state: TrainState, actor, critic_params, s, z):
+    """BCQ's rule (Fujimoto et al. 2019), with the distorted critic: of n candidate actions per state,
+    a_i = π(s, b_i) with b_i = D(s, z_i) for the latents z (n, L), the one of highest D(Z(s, a_i)) (eq. 6), the
+    distortion's expectation taken on K midpoints u_k = (k + ½)/K. s (B, S) -> (B, A). Not in the paper, whose
+    actor perturbs one b; ``n_action_samples`` = 1 leaves it out."""
+    cfg = state.config
+    n, B = len(z), len(s)
+    s_n = np.repeat(s, n, axis=0)                                                  # (B·n, S)
+    b = decode(state.params["vae"], s_n, np.tile(z, (B, 1)), state.low, state.high)  # (B·n, A)
+    a = policy(actor, s_n, b, cfg.lam, state.low, state.high)                     # (B·n, A)
+    K = cfg.n_actor_quantiles
+    tau = cfg.distortion(((np.arange(K) + 0.5) / K).astype(F32)).astype(F32)       # (K,)
+    risk = critic(critic_params, s_n, a, np.broadcast_to(tau, (B * n, K))).mean(-1)  # (B·n,) ≈ D(Z(s, a_i))
+    best = np.argmax(risk.reshape(B, n), axis=1)                                   # (B,)
+    return a.reshape(B, n, -1)[np.arange(B), best]
+
+
+def act_latents(state: TrainState) -> np.ndarray:
+    """The n latents ``act`` decodes: z = 0 (the decoder's most typical b) and n − 1 fixed draws of the
+    clipped prior (seed 0), so that acting is deterministic."""
+    n, L = state.config.n_action_samples, latent_dim(state.params["vae"])
+    z = np.clip(np.random.default_rng(0).standard_normal((n, L)), -PRIOR_CLIP, PRIOR_CLIP).astype(F32)
+    z[0] = 0.0
+    return z
 
 
 def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
@@ -105,8 +134,13 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
         metrics["vae_loss"] = step(state, "vae", vae_loss, s, a, eps, state.low, state.high)
     if not cfg.imitation_only:
         # 2. the critic, with the Bellman target computed here, outside the differentiated loss
-        b2 = _behaviour(state, p.get("vae"), s2, rng)
-        a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)             # (B, A)
+        if cfg.use_vae and cfg.n_action_samples > 1:   # BCQ: the best of n perturbed VAE samples
+            z2 = np.clip(rng.standard_normal((cfg.n_action_samples, latent_dim(p["vae"]))), -PRIOR_CLIP,
+                         PRIOR_CLIP).astype(F32)                                                # (n, L)
+            a2 = choose(state, state.targets["actor"], state.targets["critic"], s2, z2)        # (B, A)
+        else:
+            b2 = _behaviour(state, p.get("vae"), s2, rng)
+            a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)         # (B, A)
         tau2 = uniform(rng, (B, cfg.n_target_quantiles))                                       # (B, N')
         z2 = critic(state.targets["critic"], s2, a2, tau2)                                     # (B, N')
         g = batch["g"] if "g" in batch else cfg.gamma * (1.0 - d)   # (B,) bootstrap discount (n-step: γ^m (1 − d))
@@ -129,11 +163,16 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
 
 def act(state: TrainState, s, rng: np.random.Generator | None = None) -> np.ndarray:
     """The policy on raw states s (B, S) or (S,). Deterministic (b at z = 0) unless ``rng`` is given; the VAE's b
-    itself for the imitation variant ("VAE")."""
+    itself for the imitation variant ("VAE"); with ``n_action_samples`` > 1 and no ``rng``, ``choose`` of the
+    latents ``act_latents``."""
     s, single = observe(state, s)                                                              # (n, S)
     cfg, p, lo, hi = state.config, state.params, state.low, state.high
-    a = behaviour(p["vae"], s, lo, hi, rng) if cfg.imitation_only else actor_act(p["actor"], p["vae"], s, cfg.lam,
-                                                                                  lo, hi, rng)
+    if cfg.imitation_only:
+        a = behaviour(p["vae"], s, lo, hi, rng)
+    elif cfg.use_vae and cfg.n_action_samples > 1 and rng is None:
+        a = choose(state, p["actor"], p["critic"], s, act_latents(state))
+    else:
+        a = actor_act(p["actor"], p["vae"], s, cfg.lam, lo, hi, rng)
     return a[0] if single else a
 
 

@@ -21,14 +21,15 @@ from pathlib import Path  # noqa: E402
 from . import data  # noqa: E402
 from .experiments.algorithms import BUDGETS  # noqa: E402
 from .experiments.table import *  # noqa: E402,F401,F403  (the sweep's names, for ``from tinyoraac import table``)
-from .experiments.table import (DATASETS, ROWS, collect, distortion_rows, make_jobs, markdown, sweep,  # noqa: E402
+from .experiments.table import (MAIN_DATASETS, ROWS, collect, distortion_rows, make_jobs, markdown, sweep,  # noqa: E402
                                 write_figures)
 from .utils import TinyOraacError, atomic_write, parse_settings, write_json  # noqa: E402
 
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m tinyoraac.table", description=__doc__.splitlines()[0])
-    p.add_argument("--datasets", nargs="*", default=list(DATASETS), help="dataset names (default: all six)")
+    p.add_argument("--datasets", nargs="*", default=list(MAIN_DATASETS),
+                   help="dataset names (default: Table 1's six; the paper's penalties: NAME-paper)")
     p.add_argument("--rows", nargs="*", default=list(ROWS), help=f"rows (default: all of {list(ROWS)})")
     p.add_argument("--distortion", nargs="*", default=[], metavar="SPEC",
                    help="add an O-RAAC row per distortion (cvar:0.3, my_risk.py:fn, module:fn)")

@@ -19,6 +19,7 @@ The run writes ``OUT/results.json`` (config, history, metrics), ``OUT/selected.n
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -30,11 +31,9 @@ import numpy as np
 from .. import data, distortions, nn
 from ..envs.mujoco import dataset_spec, make_env
 from ..training import checkpoint, evaluate, loop
-from ..training.evaluate import risk_histogram
+from ..training.evaluate import EVAL_SEED, FINAL_SEED, risk_histogram  # the episode seeds of the protocol
 from ..utils import TinyOraacError, write_json
 from .algorithms import ALGORITHMS, BUDGETS, label, register  # noqa: F401  (register: for other files' algorithms)
-
-EVAL_SEED, FINAL_SEED = 100_000, 200_000   # episode seeds: training-time evaluations / final evaluations
 
 
 @dataclass
@@ -49,7 +48,7 @@ class OfflineConfig:
     eval_every: int | None = None          # gradient steps between evaluations (None: steps / 20)
     eval_episodes: int = 20                # episodes per training-time evaluation (paper: 20)
     final_episodes: int = 100              # episodes of the final evaluation (paper: 100)
-    lam: float | None = None               # λ (None: paper's, 0.5 for halfcheetah-medium, else 0.25)
+    lam: float | None = None               # λ (None: 0.5 for halfcheetah-medium-paper, else 0.25)
     data_size: int = data.DEFAULT_SIZE     # transitions of the dataset
     data_seed: int = 0                     # seed the dataset was made with
     agent: dict = field(default_factory=dict)  # further overrides of the agent's Config, e.g. {"gamma": 0.9}
@@ -71,19 +70,40 @@ class OfflineConfig:
 
     @property
     def default_lam(self) -> float:
-        """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25."""
-        return 0.5 if self.dataset == "halfcheetah-medium" else 0.25
+        """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25.
+
+        On the trade-off design's halfcheetah-medium λ = 0.5 lets the actor leave the data (the cheetah stands
+        still; docs/datasets.md), so 0.5 applies to the paper-penalty data only."""
+        return 0.5 if self.dataset == "halfcheetah-medium-paper" else 0.25
 
     def resolved(self) -> dict:
-        """Every setting of the run, with the defaults filled in (what results.json records)."""
+        """Every setting of the run, with the defaults filled in (what results.json records), and the dataset's
+        design (risk spec, behaviour policies): a run on a redesigned dataset of the same name is another run."""
         steps = self.steps or BUDGETS[self.preset]["steps"]
         lam = self.lam if self.lam is not None else self.default_lam
+        spec = dataset_spec(self.dataset)
+        design = {"risk": spec.risk.to_dict(), "policies": [list(p) for p in spec.policies],
+                  "switch": spec.switch, "speeds": list(spec.speeds)}
         return {**dataclasses.asdict(self), "distortion": distortions.label(self.distortion), "steps": steps,
-                "lam": lam, "eval_every": self.eval_every or max(1, steps // 20)}
+                "lam": lam, "eval_every": self.eval_every or max(1, steps // 20), "design": design}
 
     def agent_config(self):
         """The config of this run's agent (``experiments/algorithms.py``): sizes, budget, variant, overrides."""
         return ALGORITHMS[self.algo].config(self)
+
+
+def saved_config(folder) -> OfflineConfig:
+    """The settings a run saved in ``folder/run.json``; an error if its dataset has been redesigned since."""
+    try:
+        saved = json.loads((Path(folder) / "run.json").read_text())
+    except OSError:
+        raise TinyOraacError(f"{folder}: no run.json there; is it a run folder?") from None
+    design = saved.pop("design", None)
+    cfg = OfflineConfig(**saved)
+    if design is not None and json.loads(json.dumps(cfg.resolved()["design"])) != design:
+        raise TinyOraacError(f"{folder} was trained on an earlier design of {cfg.dataset} (risk or behaviour "
+                             f"policies differ from the registry's); start a new run in another folder")
+    return cfg
 
 
 # ---------------------------------------------------------------------------------------------------------------

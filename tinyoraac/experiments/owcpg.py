@@ -9,7 +9,6 @@ draws the figure.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -20,12 +19,12 @@ from ..envs.mujoco import make_env
 from ..lib.normal import normal_cdf, normal_pdf
 from ..metrics import cvar
 from ..training import evaluate as evaluation
-from .offline import OfflineConfig
+from .offline import saved_config
 
 
 def load_run(folder, which: str = "selected"):
     """The trained state of an ``offline.run`` folder (``run.json`` and ``selected.npz`` or ``final.npz``)."""
-    cfg = OfflineConfig(**json.loads((Path(folder) / "run.json").read_text()))
+    cfg = saved_config(folder)
     saved = nn.load(Path(folder) / f"{which}.npz")
     S, A = saved["s_mean"].shape[0], saved["params"]["actor"][-1]["W"].shape[1]
     state = wcpg.init(cfg.agent_config(), S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"], saved["s_std"])

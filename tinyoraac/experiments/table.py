@@ -17,7 +17,7 @@ import multiprocessing
 import os
 from pathlib import Path
 
-from ..envs.mujoco import DATASETS  # noqa: F401  (the datasets of a sweep: budget.py and the command read it here)
+from ..envs.mujoco import MAIN_DATASETS  # noqa: F401  (Table 1's datasets: budget.py and the command read them here)
 from ..lib import process
 from ..metrics import mean_std
 from ..utils import TinyOraacError
@@ -198,7 +198,7 @@ def markdown(table: dict) -> str:
     """Table 1's layout: a block per dataset, cells "ours (paper)" as mean (std) over seeds."""
     lines = []
     for name, rows in table.items():
-        env, level = name.split("-")
+        env, level = name.split("-")[:2]
         paper = PAPER.get(env, {}).get(level, {})
         lines += [f"\n**{name}** (selected checkpoint, fresh evaluation episodes; n = seeds)\n",
                   "| algorithm | n | CVaR_0.1 | paper | Mean | paper | Duration | paper | final CVaR_0.1 | final Mean |",
