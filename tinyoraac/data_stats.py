@@ -88,8 +88,11 @@ def markdown_table(datasets: dict, seed: int = 0, episodes: int = 500) -> str:
     rows = ["| dataset | risk event (threshold rule) | penalty | risky fraction (at paper threshold) | "
             "behaviour episodes: mean / CVaR_0.1, full length | appendix estimate (chunks, 10 bootstraps): mean / "
             "CVaR_0.1 | size (episodes) |", "|---|---|---|---|---|---|---|"]
+    steps = {}
     for name, ds in datasets.items():
         st, risk = describe(ds), RiskSpec.from_dict(ds["metadata"]["risk"])
+        if st["tradeoff"] is not None:
+            steps[name] = st["tradeoff"]
         est = behavior_estimate(ds, np.random.default_rng(seed))
         var = f"\\|{risk.name}\\|" if risk.two_sided else risk.name
         rule = ds["metadata"].get("threshold_rule", "paper")
@@ -99,6 +102,5 @@ def markdown_table(datasets: dict, seed: int = 0, episodes: int = 500) -> str:
                     f"{est['mean']['mean']:.0f} ± {est['mean']['std']:.0f} / "
                     f"{est['cvar_0.1']['mean']:.0f} ± {est['cvar_0.1']['std']:.0f} | "
                     f"{st['transitions']} ({st['episodes']}) |")
-    steps = {n: per_step(ds) for n, ds in datasets.items() if 0 < ds["risky"].mean() < 1}
     checks = {n: reference_check(n, episodes) for n in datasets if dataset_spec(n).reference}
     return "\n".join(rows) + "\n\n" + tradeoff_markdown(steps, checks)

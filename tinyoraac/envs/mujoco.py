@@ -153,7 +153,6 @@ class DatasetSpec:
     risk: RiskSpec       # reward parameters used for this dataset
     threshold_rule: str  # how the reward parameters were chosen (docs/datasets.md)
     policies: tuple      # ((policy name, share of the episodes), ...): the behaviour, in tinyoraac/policies/
-    variant: str = ""    # "": Table 1's datasets; "paper": the paper's penalties on the first data (one policy each)
     switch: float = 0.0  # per-step probability of a change: to the other gait, or a new target speed (0: never)
     speeds: tuple = ()   # (lo, hi): the target speeds v* a speed-knob policy is driven at (uniform; () for none)
 
@@ -172,7 +171,7 @@ def _paper(env: str, level: str, threshold: float | None = None, rule: str = "pa
     if threshold is not None:
         risk = RiskSpec(**{**risk.to_dict(), "threshold": threshold})
     return DatasetSpec(f"{env}-{level}-paper", env, level, ENV_IDS[env], HORIZONS[env], risk, rule,
-                       ((f"{env}-{level}", 1.0),), "paper")
+                       ((f"{env}-{level}", 1.0),))
 
 
 def _tradeoff(env: str, level: str, cautious: str, bold: str, threshold: float, penalty: float, prob: float,
@@ -205,7 +204,7 @@ MAIN_DATASETS = {s.name: s for s in [
 ]}
 # The paper's penalties on the first session's data. Thresholds: the paper's where it puts 25–90 % of the data in
 # the risky region, else the median of the risk variable over the data's next_observations
-# (``data_stats.calibrate_threshold``; `python -m tinyoraac.data calibrate all`).
+# (``data_stats.calibrate_threshold``; `python -m tinyoraac.data calibrate paper`).
 PAPER_DATASETS = {s.name: s for s in [
     _paper("halfcheetah", "medium"),                                        # v > 4: 29 % risky
     _paper("halfcheetah", "expert", 5.7, "median (paper's v̄ = 10: 0 % risky)"),
