@@ -13,7 +13,7 @@ SETUP = '''import os, json
 from pathlib import Path
 import numpy as np
 from tinyoraac import data, offline, plots_offline, table
-from tinyoraac.tradeoff import per_step, reference_check
+from tinyoraac.data.tradeoff import per_step, reference_check
 from tinyoraac.metrics import cvar
 
 QUICK = os.environ.get("TINYORAAC_NB_QUICK") == "1"   # the test suite runs this notebook with a tiny budget

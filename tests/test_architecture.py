@@ -24,24 +24,20 @@ LAYERS = {
     4: ["tinyoraac.oraac", "tinyoraac.baselines", "tinyoraac.baselines.wcpg", "tinyoraac.baselines.bear"],  # agents
     5: ["tinyoraac.training.online", "tinyoraac.training.replay", "tinyoraac.training.population",
         "tinyoraac.training.evaluate",                                                               # loops
-        "tinyoraac.data", "tinyoraac.data_stats", "tinyoraac.readers", "tinyoraac.tradeoff", "tinyoraac.data_cli",
-        "tinyoraac.behavior", "tinyoraac.behavior_ship", "tinyoraac.policies_nn"],                   # datasets
+        "tinyoraac.data", "tinyoraac.data.policies", "tinyoraac.data.ars", "tinyoraac.data.ship",
+        "tinyoraac.data.schema", "tinyoraac.data.tradeoff", "tinyoraac.data.stats", "tinyoraac.data.readers",
+        "tinyoraac.data.generate", "tinyoraac.data.cli", "tinyoraac.data.__main__"],                 # datasets
     6: ["tinyoraac.plots", "tinyoraac.plots.common", "tinyoraac.plots.car", "tinyoraac.plots.offline"],
     7: ["tinyoraac.experiments", "tinyoraac.experiments.algorithms", "tinyoraac.experiments.offline",
         "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
         "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.coursework"],
     8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
-        "tinyoraac.owcpg"],                                                                          # commands
+        "tinyoraac.owcpg", "tinyoraac.behavior"],                                                    # commands
 }
 LAYER_NAMES = {0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
                5: "loops and datasets", 6: "plots", 7: "experiments", 8: "commands"}
-# The circles left, all in the dataset files, which are being rewritten for another issue (18): data.py re-exports
-# readers and data_stats, which import data back inside functions, and its ``main`` (``python -m tinyoraac.data``)
-# imports its command line, data_cli.py, which imports data; behavior.py's ``__main__`` block
-# (``python -m tinyoraac.behavior``) imports its command line, behavior_ship.py, which imports behavior. They are
-# to go when the dataset files move into a data/ package with the commands at its top.
-KNOWN_CIRCLES = [{"tinyoraac.data", "tinyoraac.data_stats", "tinyoraac.readers", "tinyoraac.data_cli"},
-                 {"tinyoraac.behavior", "tinyoraac.behavior_ship"}]
+# No circle is left (the dataset files' went when they moved into the data/ package).
+KNOWN_CIRCLES: list = []
 # Files that are still over the length limit, and why (none now).
 LONG_FILES: dict = {}
 
@@ -141,11 +137,10 @@ def test_no_import_circles_but_the_known_ones():
 
 
 def test_new_code_imports_moved_modules_by_their_new_path():
-    """``tinyoraac.MOVED`` keeps old names working for notebooks and older code; the package itself (but for the
-    files being rewritten for another issue) uses the new paths."""
-    theirs = {"tinyoraac.behavior", "tinyoraac.data", "tinyoraac.data_stats", "tinyoraac.readers"}
+    """``tinyoraac.MOVED`` keeps old names working for notebooks and older code; the package itself uses the new
+    paths."""
     mods = modules()
-    old = [f"{n} imports {m} by its old name" for n, p in mods.items() if n not in theirs
+    old = [f"{n} imports {m} by its old name" for n, p in mods.items()
            for m, by_old_name in imports(n, p, mods).items() if by_old_name]
     assert not old
 

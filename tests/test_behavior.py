@@ -5,10 +5,10 @@ import signal
 import numpy as np
 import pytest
 
-from tinyoraac import behavior, behavior_ship
-from tinyoraac.behavior import ARSConfig, LinearPolicy, MLPPolicy, load_policy, train
-from tinyoraac.behavior_ship import pick_snapshots
-from tinyoraac.policies_nn import mlp_size
+from tinyoraac.data import ars as behavior, ship as behavior_ship
+from tinyoraac.data.ars import ARSConfig, LinearPolicy, MLPPolicy, load_policy, train
+from tinyoraac.data.policies import mlp_size
+from tinyoraac.data.ship import pick_snapshots
 from tinyoraac.envs.mujoco import MAIN_DATASETS, PAPER_DATASETS
 from tinyoraac.utils import TinyOraacError, TrainingInterrupted
 

@@ -104,11 +104,11 @@ def test_checksum_failure_and_version_change_regenerate(hopper, capsys, monkeypa
     assert "regenerating" in capsys.readouterr().err
     np.testing.assert_array_equal(again["observations"], ds["observations"])
     data.read(path)  # valid again
-    monkeypatch.setattr(data, "GENERATOR_VERSION", data.GENERATOR_VERSION + 1)
+    monkeypatch.setattr(data.generate, "GENERATOR_VERSION", data.GENERATOR_VERSION + 1)
     with pytest.raises(TinyOraacError, match="generator version"):
         data.read(path)
     assert data.load("hopper-medium-paper", size=SIZE, seed=3, cache=cache, verbose=False)["metadata"][
-        "generator_version"] == data.GENERATOR_VERSION
+        "generator_version"] == data.generate.GENERATOR_VERSION
     assert "regenerating" in capsys.readouterr().err
 
 
@@ -272,7 +272,7 @@ def _synthetic(pitch, r_bar, env="hopper", level="medium"):
 
 
 def test_calibrate_threshold_rule():
-    from tinyoraac.data_stats import calibrate_threshold
+    from tinyoraac.data.stats import calibrate_threshold
     rng = np.random.default_rng(0)
     calm = _synthetic(rng.uniform(-0.06, 0.06, 1000), np.ones(1000))   # paper's 0.1: 0 % risky → median |θ|
     thr, rule = calibrate_threshold(calm)

@@ -312,7 +312,7 @@ def test_killing_the_sweep_stops_its_workers(cache, tmp_path):
 def test_behaviour_training_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):
     from dataclasses import replace
 
-    from tinyoraac import behavior
+    from tinyoraac.data import ars as behavior
     from tinyoraac.utils import TrainingInterrupted
     cfg = replace(behavior.PRESETS["hopper"], iterations=12, eval_every=4, n_directions=4, top=2, workers=1,
                   eval_episodes=2)

@@ -1,8 +1,8 @@
-"""The trade-off checks of the datasets (tradeoff.py): hand-worked tails, per-step gains, the reference policies."""
+"""The trade-off checks of the datasets (data/tradeoff.py): hand-worked tails, per-step gains, the reference policies."""
 import numpy as np
 import pytest
 
-from tinyoraac import tradeoff
+from tinyoraac.data import tradeoff
 from tinyoraac.envs.mujoco import MAIN_DATASETS, PAPER_DATASETS, RiskSpec
 from tinyoraac.utils import TinyOraacError
 

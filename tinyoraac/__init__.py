@@ -6,7 +6,8 @@ perturbation actor, eq. 8) and ``oraac`` (Algorithm 1: the O-RAAC update). They 
 ``metrics`` (CVaR) and ``agent`` (what every agent implements). Then: ``baselines/`` (WCPG, O-WCPG, BEAR),
 ``training/`` (the offline and online loops, populations, checkpoints, rollouts), ``experiments/`` (Tables 1 and
 2), ``plots/``, ``envs/`` and ``coursework/``. The commands are the files ``car``, ``car_exact``, ``offline``,
-``table``, ``budget`` and ``owcpg`` here (``python -m tinyoraac.car``), and ``data``, ``behavior``, ``coursework``.
+``table``, ``budget``, ``owcpg`` and ``behavior`` here (``python -m tinyoraac.car``), and the packages ``data``
+(the datasets: ``python -m tinyoraac.data``) and ``coursework``.
 docs/architecture.md draws the layers.
 """
 import importlib
@@ -17,7 +18,9 @@ __version__ = "0.1.0"
 # older code import them so. New code imports the new path.
 MOVED = {"wcpg": "baselines.wcpg", "bear": "baselines.bear", "loop": "training.loop",
          "checkpoint": "training.checkpoint", "online": "training.online", "replay": "training.replay",
-         "population": "training.population", "evaluate": "training.evaluate", "plots_offline": "plots.offline"}
+         "population": "training.population", "evaluate": "training.evaluate", "plots_offline": "plots.offline",
+         "data_stats": "data.stats", "readers": "data.readers", "tradeoff": "data.tradeoff", "data_cli": "data.cli",
+         "policies_nn": "data.policies", "behavior_ship": "data.ship"}
 
 
 def __getattr__(name: str):

@@ -204,7 +204,7 @@ MAIN_DATASETS = {s.name: s for s in [
 ]}
 # The paper's penalties on the first session's data. Thresholds: the paper's where it puts 25–90 % of the data in
 # the risky region, else the median of the risk variable over the data's next_observations
-# (``data_stats.calibrate_threshold``; `python -m tinyoraac.data calibrate paper`).
+# (``data.stats.calibrate_threshold``; `python -m tinyoraac.data calibrate paper`).
 PAPER_DATASETS = {s.name: s for s in [
     _paper("halfcheetah", "medium"),                                        # v > 4: 29 % risky
     _paper("halfcheetah", "expert", 5.7, "median (paper's v̄ = 10: 0 % risky)"),

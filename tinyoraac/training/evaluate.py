@@ -20,7 +20,7 @@ from ..metrics import summarize
 from ..utils import TinyOraacError
 
 # Episode seeds of the offline protocol (offline.py): training-time evaluations, final evaluations (+1000 per
-# training seed); the reference check of the datasets (tradeoff.py) uses the final ones.
+# training seed); the reference check of the datasets (data/tradeoff.py) uses the final ones.
 EVAL_SEED, FINAL_SEED = 100_000, 200_000
 
 

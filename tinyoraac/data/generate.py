@@ -1,25 +1,11 @@
-"""Offline datasets for Section 5.2: made locally with the shipped behaviour policies, or read from D4RL/Minari.
+"""Making a dataset with the shipped behaviour policies, and its files in the cache.
 
 D4RL downloads at run time and needs mujoco-py, so ``make("hopper-medium")`` rolls out the dataset's shipped ARS
 policies (``envs.mujoco.DATASETS``: one policy, two gaits handing over, or a speed knob at changing target
-speeds; ``tinyoraac/policies/``) with Gaussian action noise (``NOISE``) on gymnasium's Hopper-v5.
-
-Keys of a dataset (a dict of arrays, T transitions; validated by ``validate``):
-    observations (T, S) f32    actions (T, A) f32        next_observations (T, S) f32
-    rewards (T,) f32           the *stochastic* reward R = r̄ − penalty, one realization (D4RL key; train on it)
-    rewards_bar (T,) f32       the deterministic gymnasium reward r̄
-    risky (T,) bool            1{risk event on next_observations} (envs/mujoco.py, ``penalty``)
-    terminals (T,) bool        the episode ended by falling (gymnasium ``terminated``)
-    timeouts (T,) bool         the episode was cut: time limit (200 / 500 steps) or, for the very last
-                               transition of a made dataset, the dataset size (the only episode cut short)
-    infos/qpos, infos/qvel     MuJoCo state *before* the step (made datasets only)
-    infos/policy (T,) i8       which behaviour policy acted; infos/speed (T,) f32: its target speed v* (or 0)
-    metadata (dict)            policies, switch, speeds, noise, seed, env id, versions, reward parameters, size
-``relabel(ds, rng)`` draws a fresh realization of ``rewards`` (and recomputes ``risky``) with the same penalty
-function as the online wrapper. Made files are ``.npz`` in ``cache_dir()/datasets/`` with a sidecar ``.json``
-holding their sha256; a file whose checksum or generator version is wrong is regenerated with a message.
-
-CLI: ``python -m tinyoraac.data {list, make NAME|all|paper, info NAME, table, calibrate}`` (data_cli.py).
+speeds; ``tinyoraac/policies/``) with Gaussian action noise (``NOISE``) on gymnasium's Hopper-v5. The keys of
+the result are in ``schema.py``; its rewards are relabelled there with the same penalty function as the online
+wrapper. Made files are ``.npz`` in ``cache_dir()/datasets/`` with a sidecar ``.json`` holding their sha256; a
+file whose checksum or generator version is wrong is regenerated with a message.
 """
 from __future__ import annotations
 
@@ -32,75 +18,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import behavior
-from .behavior import POLICY_DIR, load_policy
-from .envs.mujoco import RiskSpec, dataset_spec, penalty
-from .utils import Progress, TinyOraacError, as_generator, atomic_write, cache_dir, write_json
+from . import ars
+from ..envs.mujoco import dataset_spec
+from ..utils import Progress, TinyOraacError, atomic_write, cache_dir, write_json
+from .policies import POLICY_DIR, load_policy
+from .schema import relabel, validate
+from .stats import describe
 
 GENERATOR_VERSION = 2   # bump when the way files are made changes: old files are then regenerated
 NOISE = 0.1             # std of the Gaussian noise added to the behaviour action (then clipped to [-1, 1])
 DEFAULT_SIZE = 200_000
 SHARDS = 2              # episodes are made in 2 independent shards (one seed each), whatever the process count
-FLOAT_KEYS = ("observations", "actions", "next_observations", "rewards")
-BOOL_KEYS = ("terminals", "timeouts")
-INT_KEYS = ("infos/policy",)   # which behaviour policy of a mixture acted (index into metadata["policies"])
 
-
-# ---------------------------------------------------------------------------------------------------------------
-# Validation and relabelling: used by every loader
-# ---------------------------------------------------------------------------------------------------------------
-def validate(ds: dict) -> dict:
-    """Check keys, dtypes, shapes, NaNs and episode boundaries; raise TinyOraacError naming the key. Returns ds."""
-    for k in FLOAT_KEYS + BOOL_KEYS:
-        if k not in ds:
-            raise TinyOraacError(f"dataset is missing the key {k!r} (has {sorted(ds)})")
-    T = len(ds["observations"])
-    for k, v in ds.items():
-        if k == "metadata":
-            continue
-        if not isinstance(v, np.ndarray):
-            raise TinyOraacError(f"{k!r} must be a NumPy array, got {type(v).__name__}")
-        if len(v) != T:
-            raise TinyOraacError(f"{k!r} has {len(v)} rows but 'observations' has {T}: same T expected")
-        if k in BOOL_KEYS + ("risky",) and v.dtype != bool:
-            raise TinyOraacError(f"{k!r} must be bool, got {v.dtype}")
-        if k in INT_KEYS and not np.issubdtype(v.dtype, np.integer):
-            raise TinyOraacError(f"{k!r} must be an integer array, got {v.dtype}")
-        if k not in BOOL_KEYS + ("risky",) + INT_KEYS and v.dtype != np.float32:
-            raise TinyOraacError(f"{k!r} must be float32, got {v.dtype}")
-        if v.dtype == np.float32 and not np.all(np.isfinite(v)):
-            raise TinyOraacError(f"{k!r} has {np.sum(~np.isfinite(v))} NaN/inf values")
-    for k, nd in (("observations", 2), ("actions", 2), ("next_observations", 2), ("rewards", 1)):
-        if ds[k].ndim != nd:
-            raise TinyOraacError(f"{k!r} must have {nd} dimensions, got shape {ds[k].shape}")
-    if ds["next_observations"].shape != ds["observations"].shape:
-        raise TinyOraacError(f"'next_observations' shape {ds['next_observations'].shape} differs from "
-                             f"'observations' {ds['observations'].shape}")
-    inside = ~(ds["terminals"] | ds["timeouts"])[:-1]  # transitions t followed by t+1 of the same episode
-    bad = np.flatnonzero(inside & np.any(ds["next_observations"][:-1] != ds["observations"][1:], axis=1))
-    if bad.size:
-        raise TinyOraacError(f"'next_observations'[{bad[0]}] != 'observations'[{bad[0] + 1}] although neither "
-                             f"'terminals' nor 'timeouts' is set there ({bad.size} such rows): an episode "
-                             f"boundary is missing its flag")
-    return ds
-
-
-def relabel(ds: dict, rng, risk: RiskSpec | None = None) -> dict:
-    """A copy of ``ds`` with a fresh stochastic ``rewards`` = ``rewards_bar`` − penalty and recomputed ``risky``.
-
-    One uniform draw per transition, in order, from ``rng`` (as the online wrapper draws one per step), fed to
-    ``envs.mujoco.penalty``. ``risk`` defaults to ``ds["metadata"]["risk"]``.
-    """
-    rng = as_generator(rng)
-    if risk is None:
-        risk = RiskSpec.from_dict(ds["metadata"]["risk"])
-    r_bar = ds.get("rewards_bar", ds["rewards"])
-    pen, risky = penalty(risk, ds["observations"], ds["actions"], ds["next_observations"],
-                         rng.random(len(r_bar)))
-    out = dict(ds, rewards_bar=r_bar.astype(np.float32), risky=risky,
-               rewards=(r_bar - pen).astype(np.float32))
-    out["metadata"] = dict(ds.get("metadata", {}), risk=risk.to_dict())
-    return out
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -111,7 +40,7 @@ _DONE = None  # shared counter of transitions made, for the progress bar (set in
 
 def _init_worker(env: str, done) -> None:
     global _DONE
-    behavior._init_worker(env)
+    ars._init_worker(env)
     _DONE = done
 
 
@@ -123,7 +52,7 @@ def _shard(args) -> dict:
     others); which one acted is ``infos/policy`` (its index). One policy draws nothing extra (the same files as
     before)."""
     name, size, seed_seq, noise = args
-    spec, env = dataset_spec(name), behavior._ENV
+    spec, env = dataset_spec(name), ars._ENV
     pols = [load_policy(p) for p, _ in spec.policies]
     shares = np.array([w for _, w in spec.policies], np.float64)
     rng = np.random.default_rng(seed_seq)
@@ -273,17 +202,3 @@ def load(name: str, size: int = DEFAULT_SIZE, seed: int = 0, cache=None, workers
     ds = make(name, size=size, seed=seed, workers=workers, verbose=verbose)
     save(ds, path)
     return ds
-
-
-from .readers import load_hdf5, load_minari  # noqa: E402,F401  (these import validate/relabel from here)
-from .data_stats import behavior_estimate, describe, episode_ends, episode_returns, markdown_table  # noqa: E402,F401,E501
-
-
-def main(argv=None) -> None:
-    """``python -m tinyoraac.data``: the command line (data_cli.py)."""
-    from .data_cli import main as cli
-    cli(argv)
-
-
-if __name__ == "__main__":
-    main()

@@ -1,4 +1,4 @@
-"""Shipping behaviour policies: pick the snapshots of an ARS run (``behavior.train``) and save them, and the CLI.
+"""Shipping behaviour policies: pick the snapshots of an ARS run (``ars.train``) and save them, and the CLI.
 
     python -m tinyoraac.behavior train hopper --seed 0            # hopper-medium.npz, hopper-expert.npz
     python -m tinyoraac.behavior train hopper --speed-lo 0.8 --speed-hi 2.4 --gait hopper-knob   # one policy
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .behavior import ENV_IDS, HORIZONS, PRESETS, ARSConfig, evaluate, make_pool, train
-from .policies_nn import POLICY_DIR, load_policy, make_policy
-from .utils import TinyOraacError, TrainingInterrupted, as_generator, write_json
+from .ars import ENV_IDS, HORIZONS, PRESETS, ARSConfig, evaluate, make_pool, train
+from .policies import POLICY_DIR, load_policy, make_policy
+from ..utils import TinyOraacError, TrainingInterrupted, as_generator, write_json
 
 
 def pick_snapshots(snapshots, medium_fraction: float = 0.4) -> tuple[int, int]:

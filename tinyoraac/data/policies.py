@@ -1,4 +1,4 @@
-"""The behaviour policies ARS trains (behavior.py) and their ``.npz`` files: linear or a one-hidden-layer MLP.
+"""The behaviour policies ARS trains (ars.py) and their ``.npz`` files: linear or a one-hidden-layer MLP.
 
 Both act on the running-normalised state z = (s − μ) / σ:
 
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .utils import TinyOraacError, atomic_write
+from ..utils import TinyOraacError, atomic_write
 
-POLICY_DIR = Path(__file__).parent / "policies"
+POLICY_DIR = Path(__file__).parents[1] / "policies"
 
 
 def mlp_size(S: int, A: int, hidden: int) -> int:

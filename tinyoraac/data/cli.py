@@ -4,22 +4,22 @@
     make       make (or re-use) the files; --force remakes them
     info       a file's metadata
     table      the docs/datasets.md tables: datasets, the per-step trade-off and the reference check (tradeoff.py)
-    calibrate  the threshold rule of the -paper variants (data_stats.calibrate_threshold)
+    calibrate  the threshold rule of the -paper variants (stats.calibrate_threshold)
 """
 from __future__ import annotations
 
 import argparse
 import json
 
-from .data import DEFAULT_SIZE, dataset_path, load
-from .data_stats import markdown_table
-from .envs.mujoco import DATASETS, MAIN_DATASETS, PAPER_DATASETS, dataset_spec
+from ..envs.mujoco import DATASETS, MAIN_DATASETS, PAPER_DATASETS, dataset_spec
+from .generate import DEFAULT_SIZE, dataset_path, load
+from .stats import calibrate_threshold, markdown_table
 
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m tinyoraac.data", description="Offline datasets for Section 5.2 (tinyoraac.data)")
     p.add_argument("command", choices=["list", "make", "info", "table", "calibrate"],
-                   help="table: the docs/datasets.md tables; calibrate: the threshold rule (data_stats.py)")
+                   help="table: the docs/datasets.md tables; calibrate: the threshold rule (stats.py)")
     p.add_argument("name", nargs="?", help="dataset name, 'all' (Table 1's six) or 'paper' (the -paper variants)")
     p.add_argument("--size", type=int, default=DEFAULT_SIZE, help="transitions (D4RL size: 1000000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the rollouts and of the reward realization")
@@ -51,7 +51,6 @@ def main(argv=None) -> None:
         if a.command == "info":
             print(json.dumps(ds["metadata"], indent=2))
         elif a.command == "calibrate":
-            from .data_stats import calibrate_threshold
             thr, rule = calibrate_threshold(ds)
             print(f"{n}: threshold {thr:g} ({rule}); registry has {ds['metadata']['risk']['threshold']:g}")
         else:

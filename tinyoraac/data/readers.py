@@ -1,7 +1,7 @@
 """Readers for real D4RL and Minari files, relabelled with the paper's stochastic reward (Section 5.2).
 
-Both return a dataset in the schema of ``tinyoraac.data`` (``rewards`` = one stochastic realization,
-``rewards_bar`` = the file's reward, ``risky``) and pass it through ``data.validate``. h5py is an optional
+Both return a dataset in the schema of ``tinyoraac.data`` (``schema.py``) (``rewards`` = one stochastic realization,
+``rewards_bar`` = the file's reward, ``risky``) and pass it through ``validate``. h5py is an optional
 extra (``pip install tinyoraac[hdf5]``), imported only here and only when a reader is called.
 
 - D4RL: one HDF5 file with top-level datasets ``observations`` (T, S), ``actions`` (T, A), ``rewards`` (T,),
@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .envs.mujoco import ENV_IDS, HORIZONS, paper_risk
-from .utils import TinyOraacError, as_generator
+from ..envs.mujoco import ENV_IDS, HORIZONS, paper_risk
+from ..utils import TinyOraacError, as_generator
+from .schema import relabel, validate
 
 OBS_DIMS = {"halfcheetah": 17, "hopper": 11, "walker2d": 17}
 ACT_DIMS = {"halfcheetah": 6, "hopper": 3, "walker2d": 6}
@@ -39,7 +40,6 @@ def _get(group, key: str, where: str) -> np.ndarray:
 
 def _finish(ds: dict, env: str, level: str, threshold, rng, source: str) -> dict:
     """Cast dtypes, check the dims against ``env``, relabel with the stochastic reward, validate."""
-    from .data import relabel, validate
     if env not in ENV_IDS:
         raise TinyOraacError(f"unknown env {env!r}; pass env= one of {sorted(ENV_IDS)}")
     for k in ("observations", "next_observations", "actions", "rewards"):

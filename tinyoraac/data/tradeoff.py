@@ -23,11 +23,11 @@ import itertools
 
 import numpy as np
 
-from .training import evaluate
-from .envs.mujoco import MAIN_DATASETS, RiskSpec, dataset_spec, make_env
-from .metrics import cvar
-from .policies_nn import load_policy
-from .utils import TinyOraacError
+from ..training import evaluate
+from ..envs.mujoco import MAIN_DATASETS, RiskSpec, dataset_spec, make_env
+from ..metrics import cvar
+from .policies import load_policy
+from ..utils import TinyOraacError
 
 N_BOOT = 1000   # bootstrap resamples for the standard errors
 

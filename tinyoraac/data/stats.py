@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .envs.mujoco import RiskSpec, dataset_spec, paper_risk, risk_variable
-from .metrics import cvar, mean_std
+from ..envs.mujoco import RiskSpec, dataset_spec, paper_risk, risk_variable
+from ..metrics import cvar, mean_std
 from .tradeoff import markdown as tradeoff_markdown, per_step, reference_check
-from .utils import TinyOraacError, as_generator
+from ..utils import TinyOraacError, as_generator
+from .schema import relabel
 
 
 def episode_ends(ds: dict) -> np.ndarray:
@@ -68,7 +69,6 @@ def behavior_estimate(ds: dict, rng, n_boot: int = 10, chunk: int | None = None,
 
     Returns ``{"mean": {"mean", "std"}, "cvar_0.1": {"mean", "std"}, "n_chunks", "chunk", "n_boot"}``.
     """
-    from .data import relabel
     rng = as_generator(rng)
     chunk = chunk or ds["metadata"]["horizon"]
     r = relabel(ds, rng)["rewards"].astype(np.float64)
