@@ -29,14 +29,14 @@ def init_vae(rng: np.random.Generator, S: int, A: int, hidden=(750, 750), latent
 
 
 def latent_dim(params: dict) -> int:
-    return params["enc"][-1]["W"].shape[1] // 2
+    return params["enc"][-1]["W"].shape[-1] // 2
 
 
 def encode(params: dict, s, a):
     """E_φ1(s, a): s (B, S), a (B, A) -> μ (B, L), log σ (B, L) clamped to [−4, 15]."""
     out = mlp(params["enc"], anp.concatenate([s, a], axis=-1))     # (B, 2L)
     L = out.shape[-1] // 2
-    return out[:, :L], anp.clip(out[:, L:], LOG_STD_MIN, LOG_STD_MAX)
+    return out[..., :L], anp.clip(out[..., L:], LOG_STD_MIN, LOG_STD_MAX)
 
 
 def decode(params: dict, s, z, low, high):
@@ -60,7 +60,8 @@ def vae_loss(params: dict, s, a, eps, low, high):
 
 def sample(params: dict, s, rng: np.random.Generator, low, high):
     """b ~ VAE(s): decode z ~ N(0, I) clipped to ±0.5 (not differentiated; used for the actor's b)."""
-    z = np.clip(rng.standard_normal((s.shape[0], latent_dim(params))), -PRIOR_CLIP, PRIOR_CLIP).astype(F32)
+    B = s.shape[-2]                                                  # the rows of s (B, S)
+    z = np.clip(rng.standard_normal((B, latent_dim(params))), -PRIOR_CLIP, PRIOR_CLIP).astype(F32)   # (B, L)
     return decode(params, s, z, low, high)
 
 
