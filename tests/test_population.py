@@ -14,9 +14,9 @@ from tinyoraac.utils import TinyOraacError, TrainingInterrupted
 SEEDS = (3, 4)
 
 
-def _configs(algo, **kw):
+def _configs(algo, env_steps=1300, **kw):
     """Short car runs with the recipe: 300 environment steps of updates (600), the actor released at 200."""
-    cfg = car.CarConfig(env_steps=1300, warmup=1000, online={"actor_delay": 200, "log_every": 50, **kw})
+    cfg = car.CarConfig(env_steps=env_steps, warmup=1000, online={"actor_delay": 200, "log_every": 50, **kw})
     return [cfg.run_config(algo, s) for s in SEEDS]
 
 
@@ -96,8 +96,23 @@ def test_populations_refuse_agents_that_differ_in_more_than_the_seed():
         population.stack(_states([a, online.OnlineConfig(**{**b.__dict__, "lr_critic": 3e-3})]))
     with pytest.raises(TinyOraacError, match="env_steps"):
         _train_population([a, online.OnlineConfig(**{**b.__dict__, "env_steps": 1400})])
-    with pytest.raises(TinyOraacError, match="VAE"):
-        population.stack([oraac.init(oraac.Config(seed=s), 3, 1, -1.0, 1.0, s) for s in (0, 1)])
+    with pytest.raises(TinyOraacError, match="best of n"):
+        population.stack([oraac.init(oraac.Config(seed=s, n_action_samples=2), 3, 1, -1.0, 1.0, s) for s in (0, 1)])
+    from tinyoraac.baselines import bear
+    with pytest.raises(TinyOraacError, match="bear"):
+        population.stack([bear.init(bear.Config(seed=s), 3, 1, -1.0, 1.0, s) for s in (0, 1)])
+    with pytest.raises(TinyOraacError, match="one agent"):
+        _train_population([a, online.OnlineConfig(**{**b.__dict__, "algo": "wcpg"})])
+
+
+def test_raac_and_d4pg_train_as_one_population_each_its_own_run():
+    """Agents may differ in their distortion (part 3 of issue 20): RAAC (CVaR_0.1) beside D4PG (neutral)."""
+    raac, _ = _configs("raac", env_steps=1150, actor_delay=100)          # 300 updates, the actors move after 100
+    _, d4pg = _configs("d4pg", env_steps=1150, actor_delay=100)
+    together = _train_population([raac, d4pg])
+    for cfg, h in zip((raac, d4pg), together):
+        _assert_same_run(_train(cfg), h, f"{cfg.algo} seed {cfg.seed}")
+    assert [h["state"].config.distortion.spec for h in together] == ["cvar:0.1", "neutral"]
 
 
 def test_ctrl_c_stops_all_runs_at_one_step_and_they_resume_exactly(tmp_path, monkeypatch):

@@ -1,28 +1,38 @@
 """Populations: P agents of one kind trained as one network stack, each still its own run, bit for bit.
 
-At the car's sizes (B = 64, critic embeddings 64, actor 64-64) an update is mostly autograd's bookkeeping:
-about 50 traced operations whose cost hardly depends on the size of their arrays. A *population* stacks the
-parameters of P agents on a new first axis (W (P, n_in, n_out), b (P, n_out)) and runs one update for all of
-them: the same traced operations on P-times larger arrays (``benchmarks/bench_car.py`` prints the ratio).
+At small sizes an update is mostly autograd's bookkeeping: about 50-100 traced operations whose cost hardly
+depends on the size of their arrays. A *population* stacks the parameters of P agents on a new first axis
+(W (P, n_in, n_out), b (P, n_out)) and runs one update for all of them: the same traced operations on P-times
+larger arrays (``benchmarks/bench_car.py`` and ``benchmarks/bench_population.py`` print the ratio). What it saves
+is that fixed cost per update, not the arithmetic: at the car's sizes (B = 64) 1.5-2× per agent, at Table 1's
+CPU default (B = 256, VAE 256-256) about 1.1×, since there the arithmetic on (B, N, d) arrays dominates.
 
-Nothing else is shared. Every agent keeps its own random generator, environment, replay buffer, checkpoints and
-history (an ``online.Run`` each; ``train`` below advances them in lockstep), and agent p's batch and random draws
-are the ones it would use alone. Every stacked operation computes each agent's slice on that agent's numbers only,
-so agent p of a population ends with **the same parameters, bit for bit,** as when trained alone
-(``tests/test_population.py``). What makes the one-agent code of ``oraac.update`` and ``wcpg.update`` serve a
-stack, all of it here or named here:
-* the batch arrays are stacked, (P, B, ...); the agents' code reads B from its config and builds new axes
-  counted from the end (``[..., None]``, ``axis=-1``), so a leading P passes through;
+Nothing else is shared. Every agent keeps its own random generator, data stream, replay buffer or dataset batches,
+evaluations, checkpoints and history (an ``online.Run`` or a ``loop.Run`` each; ``train`` below advances online
+runs in lockstep, ``population_offline.train`` offline ones), and agent p's batch and random draws are the ones it
+would use alone. Every stacked operation computes each agent's slice on that agent's numbers only, so agent p of
+a population ends with **the same parameters, bit for bit,** as when trained alone (``tests/test_population.py``,
+``tests/test_population_offline.py``). What makes the one-agent code of ``oraac.update`` and ``wcpg.update``
+serve a stack, all of it here or named here:
+* the batch arrays are stacked, (P, B, ...); the agents' code reads B from its config or from the rows of an
+  array (``s.shape[-2]``) and builds new axes counted from the end (``[..., None]``, ``axis=-1``, ``out[..., :L]``),
+  so a leading P passes through;
 * the dense layers are ``lib/fused.py``'s, which multiply agent p's rows by agent p's weights (so ``nn.FUSED``
   must be on); elementwise operations, Adam and Polyak averaging are elementwise anyway;
-* ``rng`` is a :class:`Generators`: ``rng.uniform(size=shape)`` is (P, *shape), row p drawn by agent p's generator;
+* ``rng`` is a :class:`Generators`: ``rng.uniform(size=shape)`` is (P, *shape), row p drawn by agent p's generator
+  (the VAE's noise too);
+* the population's distortion is an :class:`AgentDistortions`: row p of the u's goes through agent p's β, so the
+  agents may differ in their distortion (RAAC beside D4PG, a student's β beside the built-ins);
 * while the update runs, ``nn.STACKED`` is set, so a loss's ``nn.mean`` is one mean per agent, (P,), and
   ``nn.adam_step`` pulls back ones: the gradient of their sum, which is each agent's own gradient in its slice.
 
 How the agents stay usable: ``stack`` builds the population's ``TrainState`` and then points every agent's
 parameters, targets and Adam moments at *views* of its slice of the stacked arrays, so ``act``, evaluation and
-checkpoints of an agent work as before while the population trains. Supported: the agents of ``oraac`` and
-``wcpg`` without a VAE (RAAC, D4PG, WCPG: the off-policy car), with configs equal up to the seed.
+checkpoints of an agent work as before while the population trains; ``detach`` gives each agent its own arrays
+again. Supported (``unsupported`` says why not): the agents of ``oraac`` (O-RAAC, O-D4PG, RAAC, VAE; with BCQ's
+best of n, ``n_action_samples`` > 1, they train alone) and of ``baselines.wcpg`` (WCPG, O-WCPG), with configs equal
+up to the seed and the distortion. BEAR trains alone: its Q-ensemble is a leading axis of its own (reductions
+over axis 0) and its update turns batch statistics into Python floats (the MMD, the Lagrange multiplier).
 """
 from __future__ import annotations
 
@@ -30,10 +40,13 @@ import dataclasses
 
 import numpy as np
 
-from .. import nn
-from ..nn import Adam, tree_leaves, tree_map
+from .. import distortions, nn, oraac
+from ..baselines import wcpg
+from ..nn import Adam, tree_copy, tree_leaves, tree_map
 from ..utils import TinyOraacError, TrainingInterrupted, interrupt_between_steps
 from . import online
+
+MAY_DIFFER = ("seed", "distortion")   # what the agents of a population may differ in
 
 
 class Generators:
@@ -68,34 +81,66 @@ class AgentAdam:
         raise TinyOraacError("this agent is trained by its population: call population.update, not its Adam")
 
 
-def _same_but_seed(configs, what: str) -> None:
-    """Raise :class:`TinyOraacError`, naming the fields, unless ``configs`` (with ``to_dict``) differ only in
-    their seed."""
-    plain = [{k: v for k, v in c.to_dict().items() if k != "seed"} for c in configs]
+class AgentDistortions(distortions.Distortion):
+    """The distortions of a population's agents as one: β(u) of u (P, ...) is row p through agent p's β, each on
+    a fresh copy of its row (the array agent p would pass alone). What a population's config holds (``stack``)."""
+
+    def __init__(self, members):
+        self.members = list(members)
+        self.beta, self.from_string = self, False
+        self.spec = " | ".join(m.spec for m in self.members)
+
+    def __call__(self, u) -> np.ndarray:
+        return np.stack([beta(np.array(u[p])) for p, beta in enumerate(self.members)])
+
+    def __reduce__(self):
+        return (AgentDistortions, (self.members,))
+
+
+def _same_but(configs, what: str, may_differ=MAY_DIFFER) -> None:
+    """Raise :class:`TinyOraacError`, naming the fields, unless ``configs`` (with ``to_dict``) are of one type and
+    differ only in the fields ``may_differ``."""
+    plain = [{k: v for k, v in c.to_dict().items() if k not in may_differ} for c in configs]
     diff = sorted({k for x in plain[1:] for k in x.keys() | plain[0].keys() if x.get(k) != plain[0].get(k)})
     if diff or any(type(c) is not type(configs[0]) for c in configs):
-        raise TinyOraacError(f"the {what} of a population may differ only in their seed; these differ: {diff}")
+        raise TinyOraacError(f"the {what} of a population may differ only in {', '.join(may_differ)}; "
+                             f"these differ: {diff or 'the type of config'}")
+
+
+def unsupported(config) -> str | None:
+    """Why an agent of ``config`` cannot train in a population, or None if it can (module docstring)."""
+    if not nn.FUSED:
+        return "populations need nn.FUSED (the fused dense layer multiplies each agent's own rows)"
+    if type(config) not in (oraac.Config, wcpg.Config):
+        return (f"populations train the agents of oraac and baselines.wcpg, not {type(config).__module__}."
+                f"{type(config).__name__} (train it alone)")
+    if getattr(config, "n_action_samples", 1) > 1:
+        return "BCQ's best of n (n_action_samples > 1) trains alone"
+    return None
 
 
 def stack(states: list):
     """The population TrainState of ``states`` (P agents, P ≥ 1); afterwards each agent's arrays are views of
-    its slice. Raises :class:`TinyOraacError` unless the agents differ at most in their seed and numbers."""
+    its slice. Raises :class:`TinyOraacError` unless the agents differ at most in their seed, distortion and
+    numbers, or if their agent cannot train in a population (``unsupported``)."""
     if not states:
         raise TinyOraacError("a population needs at least one agent")
     first = states[0]
-    if not nn.FUSED:
-        raise TinyOraacError("populations need nn.FUSED (the fused dense layer multiplies each agent's own rows)")
-    if first.config.use_vae:
-        raise TinyOraacError("populations train agents without a VAE (RAAC, D4PG, WCPG); train O-RAAC alone")
-    _same_but_seed([st.config for st in states], "agents")
+    reason = unsupported(first.config)
+    if reason:
+        raise TinyOraacError(reason)
+    _same_but([st.config for st in states], "agents")
     for st in states[1:]:
         if st.step != first.step or any(st.opts[k].t != first.opts[k].t for k in first.opts):
             raise TinyOraacError("the agents of a population must be at the same update step")
         for k in ("low", "high", "s_mean", "s_std"):
             if not np.array_equal(getattr(st, k), getattr(first, k)):
                 raise TinyOraacError(f"the agents of a population need the same {k}")
+    config = first.config
+    if hasattr(config, "distortion"):                 # each agent's own β on its rows
+        config = dataclasses.replace(config, distortion=AgentDistortions([st.config.distortion for st in states]))
     pop = dataclasses.replace(
-        first, params=tree_map(lambda *x: np.stack(x), *[st.params for st in states]),       # (P, ...) leaves
+        first, config=config, params=tree_map(lambda *x: np.stack(x), *[st.params for st in states]),  # (P, ...)
         targets=tree_map(lambda *x: np.stack(x), *[st.targets for st in states]), opts={}, extras={})
     for k, opt in first.opts.items():
         pop.opts[k] = Adam(pop.params[k], 1.0, opt.b1, opt.b2, opt.eps)
@@ -109,6 +154,19 @@ def stack(states: list):
         st.targets = tree_map(lambda x: x[p], pop.targets)
         st.opts = {k: AgentAdam(pop.opts[k], p) for k in pop.opts}
     return pop
+
+
+def detach(states: list) -> None:
+    """Give each agent of a population its own arrays again (copies of its slices, a plain ``nn.Adam`` per
+    network with its moments and step count), as after a run alone; the population's state is no longer theirs."""
+    for st in states:
+        st.params, st.targets = tree_copy(st.params), tree_copy(st.targets)
+        for k, opt in st.opts.items():
+            if isinstance(opt, AgentAdam):
+                own = Adam(st.params[k], 1.0, opt.pop.b1, opt.pop.b2, opt.pop.eps)
+                own.load_state(opt.state())
+                own.lr = opt.lr
+                st.opts[k] = own
 
 
 def update(agent, pop, states: list, batches: list[dict], rngs: list) -> list[dict]:
@@ -130,7 +188,8 @@ def update(agent, pop, states: list, batches: list[dict], rngs: list) -> list[di
 def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
           descs: list | None = None, checkpoint_dirs: list | None = None, checkpoint_every: int = 0,
           resume: bool = False, prefix=None) -> list[dict]:
-    """``online.train`` for each of ``configs`` (one agent on several seeds), in lockstep with one update for all;
+    """``online.train`` for each of ``configs`` (one agent on several seeds or distortions, e.g. RAAC beside D4PG),
+    in lockstep with one update for all;
     returns their histories, each exactly the one ``online.train(configs[p], ...)`` returns alone.
 
     Per-run arguments are lists (``descs``, ``checkpoint_dirs``: one per config); the others are shared. Only the
@@ -139,7 +198,9 @@ def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progr
     P = len(configs)
     if P == 0:
         raise TinyOraacError("give at least one config")
-    _same_but_seed(configs, "runs")
+    _same_but(configs, "runs", MAY_DIFFER + ("algo",))
+    if len({online.ALGOS[c.algo][0] for c in configs}) > 1:
+        raise TinyOraacError("the runs of a population need one agent (RAAC and D4PG share one, WCPG is another)")
     descs, dirs = descs or [None] * P, checkpoint_dirs or [None] * P
     runs = [online.Run(c, make_env, s_mean, s_std, evaluate=evaluate, progress=progress and p == 0, desc=descs[p],
                        checkpoint_dir=dirs[p], checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
