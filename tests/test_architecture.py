@@ -23,6 +23,7 @@ LAYERS = {
         "tinyoraac.training.checkpoint"],                                                            # agent kit
     4: ["tinyoraac.oraac", "tinyoraac.baselines", "tinyoraac.baselines.wcpg", "tinyoraac.baselines.bear"],  # agents
     5: ["tinyoraac.training.online", "tinyoraac.training.replay", "tinyoraac.training.population",
+        "tinyoraac.training.population_offline",
         "tinyoraac.training.evaluate",                                                               # loops
         "tinyoraac.data", "tinyoraac.data.policies", "tinyoraac.data.ars", "tinyoraac.data.ship",
         "tinyoraac.data.schema", "tinyoraac.data.tradeoff", "tinyoraac.data.stats", "tinyoraac.data.readers",

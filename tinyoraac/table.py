@@ -45,6 +45,9 @@ def main(argv=None) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="agent",
                    help="an agent setting for every run, e.g. --set batch_size=64 --set actor_hidden=[32,32] "
                         "(repeatable; the runs go to their own folders)")
+    p.add_argument("--no-population", action="store_true",
+                   help="train every seed alone (default: the seeds of a (dataset, row) as one population, "
+                        "the same numbers and files)")
     p.add_argument("--out", default="runs/table", help="output folder")
     p.add_argument("--no-figures", action="store_true", help="write the table only")
     p.add_argument("--report-only", action="store_true", help="run nothing: the table of the runs finished so far")
@@ -58,7 +61,7 @@ def main(argv=None) -> None:
         if not a.report_only:
             for name in a.datasets:  # make missing datasets once, here, rather than in every worker at once
                 data.load(name, size=a.data_size)
-            sweep(jobs, a.workers)
+            sweep(jobs, a.workers, population=not a.no_population)
     except TinyOraacError as e:
         raise SystemExit(f"error: {e}")
     table = collect(jobs)

@@ -15,6 +15,7 @@ The evaluation protocol (Appendix "MuJoCo"), stated once here and tested in ``te
 
 The algorithms, their agents and their configs are ``experiments/algorithms.py`` (an open registry, ``register``).
 The run writes ``OUT/results.json`` (config, history, metrics), ``OUT/selected.npz`` and ``OUT/final.npz``.
+``run_population`` does the same for several seeds trained as one population, each with exactly its own numbers.
 """
 from __future__ import annotations
 
@@ -30,9 +31,9 @@ import numpy as np
 
 from .. import data, distortions, nn
 from ..envs.mujoco import dataset_spec, make_env
-from ..training import checkpoint, evaluate, loop
+from ..training import checkpoint, evaluate, loop, population, population_offline
 from ..training.evaluate import EVAL_SEED, FINAL_SEED, risk_histogram  # the episode seeds of the protocol
-from ..utils import TinyOraacError, write_json
+from ..utils import DivergenceError, TinyOraacError, write_json
 from .algorithms import ALGORITHMS, BUDGETS, label, register  # noqa: F401  (register: for other files' algorithms)
 
 
@@ -129,41 +130,96 @@ def run(cfg: OfflineConfig, out: str | Path | None = None, dataset: dict | None 
     t0 = time.time()
     ds = dataset if dataset is not None else data.load(cfg.dataset, size=cfg.data_size, seed=cfg.data_seed)
     algo = ALGORITHMS[cfg.algo]
-    results = {"config": cfg.resolved(), "label": label(cfg), "dataset": {k: ds["metadata"].get(k) for k in
-                                                                          ("name", "env_id", "risk", "size")}}
+    results = _results(cfg, ds)
     if algo.agent is None:  # the behaviour policy: the dataset's own estimate
         est = data.behavior_estimate(ds, np.random.default_rng(cfg.seed))
         horizon = ds["metadata"]["horizon"]
         results["selected"] = results["final"] = {"cvar_0.1": est["cvar_0.1"]["mean"], "mean": est["mean"]["mean"],
                                                   "duration": float(horizon), "estimate": est}
     else:
-        def evaluate_fn(act_fn):
-            return evaluate_policy(cfg.dataset, act_fn, cfg.eval_episodes, EVAL_SEED + 1000 * cfg.seed)
-        if out is not None:
-            write_json(Path(out) / "run.json", cfg.resolved())
-        agent_cfg = cfg.agent_config()
-        kw = dict(evaluate=evaluate_fn, name=algo.label, checkpoint_dir=out,
-                  checkpoint_every=checkpoint_every if out is not None else 0)
-        try:
-            history = loop.train(algo.agent, agent_cfg, ds, resume=bool(resume) and out is not None, **kw)
-        except checkpoint.CheckpointMismatch as e:
-            if resume != "auto":
-                raise
-            print(f"tinyoraac: {e}; starting this run afresh", file=sys.stderr)
-            history = loop.train(algo.agent, agent_cfg, ds, resume=False, **kw)
-        state, best = history["state"], history["best"]
-        final_seed = FINAL_SEED + 1000 * cfg.seed
-        results["final"] = evaluate_policy(cfg.dataset, lambda s: algo.agent.act(state, s), cfg.final_episodes, final_seed)
-        selected = dataclasses.replace(state, params=best["params"]) if best else state
-        results["selected"], rollouts = evaluate_policy(cfg.dataset, lambda s: algo.agent.act(selected, s),
-                                                        cfg.final_episodes, final_seed, record=True)
-        results["risk_histogram"] = risk_histogram(ds, rollouts["obs"])
-        results["selected"]["step"] = best["step"] if best else state.step
-        results["evals"], results["log"] = history["evals"], history["log"]
-        if out is not None:
-            for name, st in (("final", state), ("selected", selected)):
-                nn.save(Path(out) / f"{name}.npz", {"params": st.params, "s_mean": st.s_mean, "s_std": st.s_std})
+        history = _training_run(cfg, out, ds, checkpoint_every, resume).train(name=algo.label)
+        _select_and_evaluate(cfg, out, ds, history, results)
     results["runtime_s"] = time.time() - t0
     if out is not None:
         write_json(Path(out) / "results.json", results)
     return results
+
+
+def run_population(cfgs: list, outs: list, dataset: dict | None = None, checkpoint_every: int = 1000,
+                   resume: str | bool = "auto") -> list:
+    """``run`` for each of ``cfgs`` (one dataset; seeds of one agent whose configs differ only in seed and
+    distortion, e.g. a Table 1 row's seeds, or O-RAAC_0.1 beside O-D4PG) trained as one population
+    (``training.population_offline``); ``outs``: their folders (or Nones). Each seed's results, files and
+    checkpoints are exactly those of ``run(cfgs[p], outs[p])`` but ``runtime_s`` (the population's training time
+    divided by its size, plus the seed's own final evaluations) and ``population`` (its size).
+
+    A seed that diverges stops as it would alone (no results, its last good checkpoint kept); the others train
+    to the end and are written, then a ``DivergenceError`` names the diverged seeds."""
+    t0 = time.time()
+    first = cfgs[0]
+    if len({(c.dataset, c.data_size, c.data_seed, ALGORITHMS[c.algo].agent) for c in cfgs}) > 1:
+        raise TinyOraacError("the runs of a population need one dataset and one agent")
+    ds = dataset if dataset is not None else data.load(first.dataset, size=first.data_size, seed=first.data_seed)
+    runs = [_training_run(c, o, ds, checkpoint_every, resume) for c, o in zip(cfgs, outs)]
+    histories = population_offline.train(runs, name="/".join(dict.fromkeys(label(c) for c in cfgs)))
+    share, out_list, failed = (time.time() - t0) / len(cfgs), [], []
+    for cfg, out, history in zip(cfgs, outs, histories):
+        if isinstance(history, DivergenceError):
+            failed.append(f"{label(cfg)} seed {cfg.seed}: {history}")
+            continue
+        t1, results = time.time(), _results(cfg, ds)
+        _select_and_evaluate(cfg, out, ds, history, results)
+        results.update(runtime_s=share + time.time() - t1, population=len(cfgs))
+        if out is not None:
+            write_json(Path(out) / "results.json", results)
+        out_list.append(results)
+    if failed:
+        raise DivergenceError(f"{len(failed)} of {len(cfgs)} runs diverged (the others finished): " + "; ".join(failed))
+    return out_list
+
+
+def population_ok(cfg: OfflineConfig) -> bool:
+    """Can this run train in a population (``run_population``)? Agents of oraac and wcpg (not BCQ's best of n)."""
+    algo = ALGORITHMS[cfg.algo]
+    return algo.agent is not None and population.unsupported(cfg.agent_config()) is None
+
+
+def _results(cfg: OfflineConfig, ds: dict) -> dict:
+    return {"config": cfg.resolved(), "label": label(cfg), "dataset": {k: ds["metadata"].get(k) for k in
+                                                                     ("name", "env_id", "risk", "size")}}
+
+
+def _training_run(cfg: OfflineConfig, out, ds: dict, checkpoint_every: int, resume) -> loop.Run:
+    """The ``loop.Run`` of ``cfg``: its evaluations, checkpoints in ``out`` (``run.json`` written), resumed if
+    asked; a checkpoint of other settings starts afresh (``resume="auto"``, with a message) or is an error."""
+    def evaluate_fn(act_fn):
+        return evaluate_policy(cfg.dataset, act_fn, cfg.eval_episodes, EVAL_SEED + 1000 * cfg.seed)
+    if out is not None:
+        write_json(Path(out) / "run.json", cfg.resolved())
+    agent = ALGORITHMS[cfg.algo].agent
+    kw = dict(evaluate=evaluate_fn, checkpoint_dir=out, checkpoint_every=checkpoint_every if out is not None else 0)
+    try:
+        return loop.Run(agent, cfg.agent_config(), ds, resume=bool(resume) and out is not None, **kw)
+    except checkpoint.CheckpointMismatch as e:
+        if resume != "auto":
+            raise
+        print(f"tinyoraac: {e}; starting this run afresh", file=sys.stderr)
+        return loop.Run(agent, cfg.agent_config(), ds, resume=False, **kw)
+
+
+def _select_and_evaluate(cfg: OfflineConfig, out, ds: dict, history: dict, results: dict) -> None:
+    """The protocol after training: the final and the selected policies on fresh episodes, the risk histogram,
+    ``final.npz`` and ``selected.npz`` in ``out``."""
+    agent = ALGORITHMS[cfg.algo].agent
+    state, best = history["state"], history["best"]
+    final_seed = FINAL_SEED + 1000 * cfg.seed
+    results["final"] = evaluate_policy(cfg.dataset, lambda s: agent.act(state, s), cfg.final_episodes, final_seed)
+    selected = dataclasses.replace(state, params=best["params"]) if best else state
+    results["selected"], rollouts = evaluate_policy(cfg.dataset, lambda s: agent.act(selected, s),
+                                                    cfg.final_episodes, final_seed, record=True)
+    results["risk_histogram"] = risk_histogram(ds, rollouts["obs"])
+    results["selected"]["step"] = best["step"] if best else state.step
+    results["evals"], results["log"] = history["evals"], history["log"]
+    if out is not None:
+        for name, st in (("final", state), ("selected", selected)):
+            nn.save(Path(out) / f"{name}.npz", {"params": st.params, "s_mean": st.s_mean, "s_std": st.s_std})

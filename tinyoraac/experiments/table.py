@@ -2,7 +2,9 @@
 
 The command is ``python -m tinyoraac.table`` (``tinyoraac/table.py``). The sweep is a list of independent jobs (one ``offline.OfflineConfig`` each) handed to a
 ``concurrent.futures`` executor: the local default is a process pool with one BLAS thread per worker;
-``sweep(jobs, executor=...)`` takes any other executor (a cluster's) unchanged. A job whose
+``sweep(jobs, executor=...)`` takes any other executor (a cluster's) unchanged. By default the seeds of a
+(dataset, row) go to the executor as one job, trained as one population (``offline.run_population``: the same
+numbers and per-seed files as alone); ``population=False`` (``--no-population``) runs each seed alone. A job whose
 ``OUT/<dataset>/<row>/seed<k>/results.json`` exists with the same settings is skipped, so an interrupted
 sweep resumes where it stopped and a larger sweep reuses a smaller one. The table prints CVaR_0.1, Mean and
 Duration as mean (std) over seeds per dataset block, each beside the paper's figure, and is written to
@@ -108,6 +110,33 @@ def _run_job(args) -> str:
     return str(folder)
 
 
+def _run_population(jobs: list) -> str:
+    """The seeds of one (dataset, row) as one population (``offline.run_population``): the same per-seed folders
+    and files as their ``_run_job`` s."""
+    offline.run_population([cfg for cfg, _ in jobs], [folder for _, folder in jobs])
+    return ", ".join(str(folder) for _, folder in jobs)
+
+
+def _run_unit(unit: list) -> str:
+    return _run_job(unit[0]) if len(unit) == 1 else _run_population(unit)
+
+
+def populations(todo: list, workers: int = 1) -> list:
+    """The jobs ``todo`` ((cfg, folder) each) as units of work: the seeds of one (dataset, row, settings), i.e. of
+    one folder ``OUT/<dataset>/<row>...``, as one population where the agent allows it (``offline.population_ok``),
+    every other job alone. With fewer units than ``workers``, the largest populations are halved to use them all."""
+    groups: dict = {}
+    for cfg, folder in todo:
+        key = folder.parent if offline.population_ok(cfg) else folder
+        groups.setdefault(key, []).append((cfg, folder))
+    units = list(groups.values())
+    while len(units) < workers and max(map(len, units), default=1) > 1:
+        big = max(units, key=len)
+        units.remove(big)
+        units += [big[:(len(big) + 1) // 2], big[(len(big) + 1) // 2:]]
+    return units
+
+
 def make_jobs(datasets, rows, seeds, out, lambdas=(None,), **overrides) -> list:
     jobs = []
     for name in datasets:
@@ -121,20 +150,26 @@ def make_jobs(datasets, rows, seeds, out, lambdas=(None,), **overrides) -> list:
     return jobs
 
 
-def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log=print) -> list:
-    """Run the jobs not yet done; returns the folders of all jobs. Workers use one BLAS thread each."""
+def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log=print,
+          population: bool = True) -> list:
+    """Run the jobs not yet done; returns the folders of all jobs. Workers use one BLAS thread each. With
+    ``population`` the seeds of a (dataset, row) train as one population (``populations``; the same numbers and
+    files), else each run alone."""
     todo = [(cfg, folder) for _, cfg, folder in jobs if not is_done(folder, cfg)]
-    log(f"{len(jobs)} runs: {len(jobs) - len(todo)} already done, {len(todo)} to run on {workers} worker(s)")
+    units = populations(todo, workers) if population else [[job] for job in todo]
+    log(f"{len(jobs)} runs: {len(jobs) - len(todo)} already done, {len(todo)} to run on {workers} worker(s)"
+        + (f" as {len(units)} jobs (populations of seeds)" if len(units) < len(todo) else ""))
+    todo = units                    # the units of work: a population of seeds, or one run
     if todo and executor is None and workers <= 1:
         for i, job in enumerate(todo):
-            log(f"[{i + 1}/{len(todo)}] {_run_job(job)}")
+            log(f"[{i + 1}/{len(todo)}] {_run_unit(job)}")
     elif todo:
         process.one_blas_thread(force=True)  # inherited by the spawned workers before they import NumPy
         own = executor is None
         ex = executor or cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
                                                 initializer=_start_worker, initargs=(os.getpid(),))
         try:
-            futures = [ex.submit(_run_job, job) for job in todo]
+            futures = [ex.submit(_run_unit, job) for job in todo]
             for i, f in enumerate(cf.as_completed(futures)):
                 log(f"[{i + 1}/{len(todo)}] {f.result()}")
         finally:
