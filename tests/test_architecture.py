@@ -15,9 +15,9 @@ ROOT = Path(__file__).resolve().parents[1] / "tinyoraac"
 
 # Every module of the package in its layer; an import may go to the same layer or below, never up.
 LAYERS = {
-    0: ["tinyoraac", "tinyoraac.utils", "tinyoraac.lib", "tinyoraac.lib.process"],
+    0: ["tinyoraac.utils", "tinyoraac.lib", "tinyoraac.lib.process"],
     1: ["tinyoraac.nn", "tinyoraac.metrics", "tinyoraac.lib.normal", "tinyoraac.lib.specs", "tinyoraac.lib.fused",
-        "tinyoraac.envs", "tinyoraac.envs.car", "tinyoraac.envs.mujoco"],                            # toolkit
+        "tinyoraac.envs", "tinyoraac.envs.car", "tinyoraac.envs.mujoco", "tinyoraac.envs.ids"],                            # toolkit
     2: ["tinyoraac.distortions", "tinyoraac.critic", "tinyoraac.vae", "tinyoraac.actor"],          # the paper
     3: ["tinyoraac.agent", "tinyoraac.training", "tinyoraac.training.loop",
         "tinyoraac.training.checkpoint"],                                                            # agent kit
@@ -26,15 +26,16 @@ LAYERS = {
         "tinyoraac.training.evaluate",                                                               # loops
         "tinyoraac.data", "tinyoraac.data.policies", "tinyoraac.data.ars", "tinyoraac.data.ship",
         "tinyoraac.data.schema", "tinyoraac.data.tradeoff", "tinyoraac.data.stats", "tinyoraac.data.readers",
-        "tinyoraac.data.generate", "tinyoraac.data.cli", "tinyoraac.data.__main__"],                 # datasets
+        "tinyoraac.data.generate", "tinyoraac.data.export", "tinyoraac.data.cli", "tinyoraac.data.__main__"],                 # datasets
     6: ["tinyoraac.plots", "tinyoraac.plots.common", "tinyoraac.plots.car", "tinyoraac.plots.offline"],
     7: ["tinyoraac.experiments", "tinyoraac.experiments.algorithms", "tinyoraac.experiments.offline",
         "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
         "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.coursework"],
     8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
         "tinyoraac.owcpg", "tinyoraac.behavior"],                                                    # commands
+    9: ["tinyoraac"],   # the package's face: old module names (MOVED) and the gymnasium ids (envs/ids.py)
 }
-LAYER_NAMES = {0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
+LAYER_NAMES = {9: "the package (import tinyoraac)", 0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
                5: "loops and datasets", 6: "plots", 7: "experiments", 8: "commands"}
 # No circle is left (the dataset files' went when they moved into the data/ package).
 KNOWN_CIRCLES: list = []

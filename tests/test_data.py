@@ -242,8 +242,9 @@ def test_cli_list_and_errors(capsys):
     data.main(["list"])
     out = capsys.readouterr().out
     assert all(n in out for n in DATASETS)
-    with pytest.raises(TinyOraacError, match="unknown dataset"):
+    with pytest.raises(SystemExit) as e:                 # one line, exit 1, no traceback
         data.main(["info", "hopper-random"])
+    assert e.value.code == 1 and capsys.readouterr().err.startswith("error: unknown dataset 'hopper-random'")
 
 
 def test_changed_reward_parameters_regenerate(hopper, capsys, monkeypatch):

@@ -12,7 +12,11 @@ docs/architecture.md draws the layers.
 """
 import importlib
 
+from .envs import ids
+
 __version__ = "0.1.0"
+
+ids.install()  # gymnasium ids (tinyoraac/Car-v0, tinyoraac/HopperMediumRisky-v5, ...) without importing NumPy now
 
 # Modules that moved in the layout above, under their old names (``from tinyoraac import wcpg``): notebooks and
 # older code import them so. New code imports the new path.

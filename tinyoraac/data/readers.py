@@ -12,6 +12,7 @@ extra (``pip install tinyoraac[hdf5]``), imported only here and only when a read
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,9 @@ from ..envs.mujoco import ENV_IDS, HORIZONS, paper_risk
 from ..utils import TinyOraacError, as_generator
 from .schema import relabel, validate
 
+# The per-step infos of a tinyoraac Minari export (data/export.py): dataset key -> Minari info key.
+STEP_INFOS = {"rewards_bar": "reward_bar", "risky": "risky", "infos/qpos": "qpos", "infos/qvel": "qvel",
+              "infos/policy": "policy", "infos/speed": "speed"}
 OBS_DIMS = {"halfcheetah": 17, "hopper": 11, "walker2d": 17}
 ACT_DIMS = {"halfcheetah": 6, "hopper": 3, "walker2d": 6}
 
@@ -60,13 +64,43 @@ def _finish(ds: dict, env: str, level: str, threshold, rng, source: str) -> dict
     return validate(relabel(ds, as_generator(rng), risk))
 
 
-def load_hdf5(path, env: str, level: str = "medium", threshold: float | None = None, rng=0) -> dict:
-    """Read a D4RL HDF5 file and relabel it with the stochastic reward of ``env`` (threshold: paper's)."""
+def _exported(meta: str, arrays: dict, env, threshold, source: str) -> dict:
+    """A dataset tinyoraac exported (data/export.py), exactly as it was: its own rewards, no relabelling."""
+    ds = dict(arrays, metadata=json.loads(meta))
+    if env is not None and env != ds["metadata"]["env"]:
+        raise TinyOraacError(f"{source} is tinyoraac's {ds['metadata']['name']}, an {ds['metadata']['env']} "
+                             f"dataset, not {env}: drop env= or pass env={ds['metadata']['env']!r}")
+    if threshold is not None:
+        raise TinyOraacError(f"{source} carries its own risk spec and reward realization; for another one use "
+                             f"data.relabel(ds, rng, risk)")
+    return validate(ds)
+
+
+def _read_all(group, prefix: str = "") -> dict:
+    """Every dataset under an HDF5 group, by its path ("infos/qpos")."""
+    out = {}
+    for k, v in group.items():
+        if hasattr(v, "keys"):
+            out.update(_read_all(v, f"{prefix}{k}/"))
+        else:
+            out[prefix + k] = np.asarray(v[()])
+    return out
+
+
+def load_hdf5(path, env: str | None = None, level: str = "medium", threshold: float | None = None, rng=0) -> dict:
+    """Read a D4RL HDF5 file and relabel it with the stochastic reward of ``env`` (threshold: paper's).
+
+    A file tinyoraac exported (``python -m tinyoraac.data export NAME --format d4rl``) comes back exactly as
+    exported, whatever ``env`` and ``level``."""
     h5py = _h5py()
     path = Path(path).expanduser()
     if not path.exists():
         raise TinyOraacError(f"no such file: {path}")
     with h5py.File(path, "r") as f:
+        if "tinyoraac_metadata" in f.attrs:
+            return _exported(f.attrs["tinyoraac_metadata"], _read_all(f), env, threshold, str(path))
+        if env is None:
+            raise TinyOraacError(f"{path} is not a tinyoraac export: pass env= one of {sorted(ENV_IDS)}")
         ds = {k: _get(f, k, str(path)) for k in ("observations", "actions", "rewards", "next_observations",
                                                "terminals", "timeouts")}
         for k in ("infos/qpos", "infos/qvel"):
@@ -75,14 +109,23 @@ def load_hdf5(path, env: str, level: str = "medium", threshold: float | None = N
     return _finish(ds, env, level, threshold, rng, str(path))
 
 
-def load_minari(folder, env: str, level: str = "medium", threshold: float | None = None, rng=0) -> dict:
-    """Read a Minari dataset (folder with ``data/main_data.hdf5``) and relabel it like ``load_hdf5``."""
+def load_minari(folder, env: str | None = None, level: str = "medium", threshold: float | None = None,
+                rng=0) -> dict:
+    """Read a Minari dataset (folder with ``data/main_data.hdf5``) and relabel it like ``load_hdf5``.
+
+    A dataset tinyoraac exported (its Minari metadata has the key ``tinyoraac``) comes back exactly."""
     h5py = _h5py()
     folder = Path(folder).expanduser()
     candidates = [folder, folder / "main_data.hdf5", folder / "data" / "main_data.hdf5"]
     path = next((p for p in candidates if p.is_file()), None)
     if path is None:
         raise TinyOraacError(f"no Minari main_data.hdf5 in {folder} (looked at {[str(p) for p in candidates]})")
+    meta_file = path.parent / "metadata.json"
+    meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+    if "tinyoraac" in meta:
+        return _exported(meta["tinyoraac"], _minari_export(h5py, path), env, threshold, str(path.parent.parent))
+    if env is None:
+        raise TinyOraacError(f"{folder} is not a tinyoraac export: pass env= one of {sorted(ENV_IDS)}")
     parts = {k: [] for k in ("observations", "next_observations", "actions", "rewards", "terminals",
                              "timeouts")}
     with h5py.File(path, "r") as f:
@@ -110,3 +153,18 @@ def load_minari(folder, env: str, level: str = "medium", threshold: float | None
                 parts["timeouts"][-1][-1] = True  # an episode's last step ends it, flagged or not
     ds = {k: np.concatenate(v) for k, v in parts.items()}
     return _finish(ds, env, level, threshold, rng, str(path))
+
+
+def _minari_export(h5py, path: Path) -> dict:
+    """The arrays of a tinyoraac Minari export (data/export.py), episodes concatenated in order."""
+    parts: dict = {}
+    with h5py.File(path, "r") as f:
+        for name in sorted(f.keys(), key=lambda k: int(k.split("_")[1])):
+            g = f[name]
+            obs = np.asarray(g["observations"][()])
+            rows = {"observations": obs[:-1], "next_observations": obs[1:], "actions": g["actions"][()],
+                    "rewards": g["rewards"][()], "terminals": g["terminations"][()], "timeouts": g["truncations"][()],
+                    **{k: g["infos"][info][()] for k, info in STEP_INFOS.items() if info in g.get("infos", {})}}
+            for k, v in rows.items():
+                parts.setdefault(k, []).append(np.asarray(v))
+    return {k: np.concatenate(v) for k, v in parts.items()}

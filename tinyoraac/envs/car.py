@@ -97,7 +97,7 @@ def make(max_steps: int = MAX_STEPS) -> CarEnv:
 def register() -> None:
     """Register ``tinyoraac/Car-v0`` with gymnasium (done on import; ``gym.make("tinyoraac/Car-v0")``)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point=CarEnv, max_episode_steps=None)
+        gym.register(id=ENV_ID, entry_point=f"{__name__}:CarEnv", max_episode_steps=MAX_STEPS)
 
 
 register()

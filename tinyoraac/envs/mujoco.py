@@ -103,16 +103,20 @@ def penalty(spec: RiskSpec, obs, action, next_obs, u) -> tuple[np.ndarray, np.nd
     return spec.penalty * (risky & fired).astype(np.float64), risky
 
 
-class StochasticReward(gym.Wrapper):
+class StochasticReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """``reward = r̄ − penalty``; ``info["risky"]`` (bool), ``info["penalty"]`` (float), ``info["reward_bar"]``.
 
     The Bernoulli draws come from ``default_rng([seed, RISK_STREAM])``, re-created whenever ``reset`` is
     given a seed (the first reset uses the ``seed`` given at construction, if any), and continue across
-    unseeded resets, one draw per step.
+    unseeded resets, one draw per step. ``risk`` is a RiskSpec or its ``to_dict()``; the wrapper records it as
+    plain data, so ``env.spec`` rebuilds the stochastic env (``gym.make(env.spec)``, Minari's
+    ``recover_environment``).
     """
 
-    def __init__(self, env: gym.Env, risk: RiskSpec, seed: int | None = None):
-        super().__init__(env)
+    def __init__(self, env: gym.Env, risk: RiskSpec | dict, seed: int | None = None):
+        risk = risk if isinstance(risk, RiskSpec) else RiskSpec.from_dict(risk)
+        gym.utils.RecordConstructorArgs.__init__(self, risk=risk.to_dict(), seed=seed)
+        gym.Wrapper.__init__(self, env)
         self.risk = risk
         self._pending_seed = seed
         self._risk_rng: np.random.Generator | None = None
@@ -239,3 +243,30 @@ def make_env(name: str, risk: RiskSpec | None = None, seed: int | None = None,
         raise TinyOraacError(f"unknown env {name!r}; choose one of {sorted(ENV_IDS)} or {sorted(DATASETS)}")
     base = gym.make(ENV_IDS[env], max_episode_steps=horizon or HORIZONS[env])
     return StochasticReward(base, risk, seed=seed)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Gymnasium ids: one per dataset's task (registered when this file is imported; ``import tinyoraac`` sees to it
+# as soon as gymnasium is imported, envs/ids.py)
+# ---------------------------------------------------------------------------------------------------------------
+def task_id(name: str) -> str:
+    """The gymnasium id of dataset ``name``'s task: hopper-medium → ``tinyoraac/HopperMediumRisky-v5``."""
+    spec = dataset_spec(name)
+    base, version = spec.env_id.rsplit("-v", 1)
+    words = [base, spec.level.capitalize()] + (["Paper"] if name in PAPER_DATASETS else [])
+    return f"tinyoraac/{''.join(words)}Risky-v{version}"
+
+
+def register() -> None:
+    """Register every dataset's task: gymnasium's ``*-v5`` env, ``TimeLimit`` at the horizon, ``StochasticReward``
+    with the dataset's risk spec; ``gym.make(task_id(name))`` steps exactly as ``make_env(name)``."""
+    for name, spec in DATASETS.items():
+        if task_id(name) not in gym.registry:
+            base = gym.spec(spec.env_id)
+            wrapper = gym.envs.registration.WrapperSpec(
+                "StochasticReward", f"{__name__}:StochasticReward", {"risk": spec.risk.to_dict(), "seed": None})
+            gym.register(task_id(name), entry_point=base.entry_point, kwargs=dict(base.kwargs),
+                         max_episode_steps=spec.horizon, additional_wrappers=(wrapper,))
+
+
+register()

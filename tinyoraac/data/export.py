@@ -1,0 +1,125 @@
+"""Writing a dataset for other offline-RL tools: a D4RL-layout HDF5 file or a Minari dataset.
+
+    python -m tinyoraac.data export hopper-medium --format d4rl --out hopper-medium.hdf5
+    python -m tinyoraac.data export hopper-medium --format minari --out ~/minari-datasets
+
+**D4RL layout** (one HDF5 file, h5py: ``pip install 'tinyoraac[hdf5]'``). The keys a D4RL user reads are
+where D4RL puts them, with the meaning of *this task*:
+
+    observations (T, S)  actions (T, A)  next_observations (T, S)  terminals (T,)  timeouts (T,)
+    rewards (T,)         the stochastic reward R = r̄ − penalty, the one realization the dataset holds: train on it
+    rewards_bar (T,)     the deterministic gymnasium reward r̄ (D4RL's own files have r̄ under ``rewards``)
+    risky (T,)           1{risk event on next_observations}
+    infos/qpos, infos/qvel, infos/policy, infos/speed    as in the dataset (schema.py)
+
+and the file's attribute ``tinyoraac_metadata`` holds the dataset's metadata as JSON (name, env, risk spec,
+behaviour policies, seed, versions) and ``tinyoraac_task_id`` the gymnasium id of its task. ``load_hdf5(path)``
+recognises the attribute and returns the dataset exactly as exported; a file without it is a real D4RL file,
+whose ``rewards`` are relabelled.
+
+**Minari** (``pip install 'tinyoraac[minari]'``): a dataset ``tinyoraac/{env}/{level}[-paper][-n{size}-s{seed}]-v0``
+under ``--out`` (Minari's ``MINARI_DATASETS_PATH``; default ``~/.minari/datasets``), one episode group per episode
+with ``observations`` (T+1, S), ``rewards`` (the stochastic reward), ``terminations``, ``truncations`` and
+``infos`` (``reward_bar``, ``risky``, ``qpos``, ``qvel``, ``policy``, ``speed``: one row per step, T). Its
+environment spec is the task's gymnasium spec with the ``StochasticReward`` wrapper and the dataset's risk
+spec, so ``minari.load_dataset(id).recover_environment()`` gives the stochastic env; the metadata key
+``tinyoraac`` holds the dataset's metadata, and ``load_minari(folder)`` returns the dataset exactly.
+"""
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import os
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..envs.mujoco import PAPER_DATASETS, task_id
+from ..utils import TinyOraacError, atomic_write
+from .readers import STEP_INFOS, _h5py
+from .stats import episode_ends
+
+VERSION = importlib.metadata.version("tinyoraac")
+
+
+
+def minari_id(ds: dict) -> str:
+    """``tinyoraac/hopper/medium-v0``; ``-paper`` for the paper's penalties, ``-n{size}-s{seed}`` off the defaults."""
+    from .generate import DEFAULT_SIZE
+    m = ds["metadata"]
+    tag = "" if (m.get("size"), m.get("seed")) in ((DEFAULT_SIZE, 0), (None, None)) else f"-n{m['size']}-s{m['seed']}"
+    paper = "-paper" if m["name"] in PAPER_DATASETS else ""
+    return f"tinyoraac/{m['env']}/{m['level']}{paper}{tag}-v0"
+
+
+def to_d4rl(ds: dict, path) -> Path:
+    """Write ``ds`` as one D4RL-layout HDF5 file at ``path``, atomically (nothing is left half-written)."""
+    h5py = _h5py()
+    path = Path(path).expanduser()
+    if path.is_dir():
+        raise TinyOraacError(f"{path} is a folder; --out for d4rl is a file such as {path / 'dataset.hdf5'}")
+
+    def write(tmp):
+        with h5py.File(tmp, "w") as f:
+            for k, v in ds.items():
+                if k != "metadata":
+                    f.create_dataset(k, data=v)
+            f.attrs["tinyoraac_metadata"] = json.dumps(ds["metadata"], sort_keys=True)
+            f.attrs["tinyoraac_task_id"] = task_id(ds["metadata"]["name"])
+            f.attrs["tinyoraac_version"] = VERSION
+    atomic_write(path, write, suffix=".hdf5")
+    return path
+
+
+def _episodes(ds: dict) -> list:
+    """Minari episode buffers: observations (T+1, S), actions, rewards, terminations, truncations, infos (T rows)."""
+    from minari.data_collector import EpisodeBuffer
+    ends = episode_ends(ds)
+    out = []
+    for i, (s, e) in enumerate(zip(np.r_[0, ends[:-1]], ends)):
+        obs = np.concatenate([ds["observations"][s:e], ds["next_observations"][e - 1:e]])  # (T+1, S)
+        infos = {name: ds[k][s:e] for k, name in STEP_INFOS.items() if k in ds}
+        out.append(EpisodeBuffer(id=i, observations=obs, actions=ds["actions"][s:e], rewards=ds["rewards"][s:e],
+                                 terminations=ds["terminals"][s:e], truncations=ds["timeouts"][s:e], infos=infos))
+    return out
+
+
+def to_minari(ds: dict, root=None) -> Path:
+    """Write ``ds`` as a Minari dataset under ``root`` (default: Minari's); returns the dataset's folder."""
+    try:
+        import minari
+    except ImportError as e:
+        raise TinyOraacError("writing a Minari dataset needs minari: pip install 'tinyoraac[minari]'") from e
+    _h5py()
+    dataset_id = minari_id(ds)
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    if root is not None:
+        os.environ["MINARI_DATASETS_PATH"] = str(Path(root).expanduser().resolve())
+    try:
+        folder = Path(minari.storage.get_dataset_path(dataset_id))
+        if folder.exists():
+            raise TinyOraacError(f"a Minari dataset {dataset_id} already exists in {folder}: delete that folder "
+                                 f"or pass another --out")
+        try:
+            m = ds["metadata"]
+            with warnings.catch_warnings():   # Minari's advice to give a code link and an e-mail address
+                warnings.filterwarnings("ignore", message="`(code_permalink|author_email)` is set to None")
+                minari.create_dataset_from_buffers(
+                    dataset_id, _episodes(ds), env=task_id(m["name"]), eval_env=task_id(m["name"]),
+                    algorithm_name="tinyoraac behaviour policies (ARS)", author="tinyoraac",
+                    description=f"{m['name']}: the stochastic-reward task of O-RAAC's Table 1 (tinyoraac "
+                                f"{VERSION}); rewards are R = r̄ − penalty, infos/reward_bar is r̄",
+                    requirements=[f"tinyoraac>={VERSION}"])
+            minari.load_dataset(dataset_id).storage.update_metadata({"tinyoraac": json.dumps(m, sort_keys=True)})
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)   # no half-written dataset
+            raise
+    finally:
+        if root is not None:
+            if old is None:
+                os.environ.pop("MINARI_DATASETS_PATH", None)
+            else:
+                os.environ["MINARI_DATASETS_PATH"] = old
+    return folder
