@@ -99,6 +99,41 @@ def test_adam_moments_are_views_of_one_vector_and_a_bad_gradient_changes_nothing
     assert opt2.t == 1
 
 
+def _textbook_adam(params, grads_seq, lr, b1=0.9, b2=0.999, eps=1e-8):
+    """Adam on whole arrays, leaf by leaf, the bias corrections folded in as nn.Adam does (its documented form)."""
+    m = {k: np.zeros_like(v) for k, v in params.items()}
+    v2 = {k: np.zeros_like(v) for k, v in params.items()}
+    for t, grads in enumerate(grads_seq, start=1):
+        lr_t = np.float32(lr * np.sqrt(1.0 - b2 ** t) / (1.0 - b1 ** t))
+        eps_t = np.float32(eps * np.sqrt(1.0 - b2 ** t))
+        for k, g in grads.items():
+            m[k] = m[k] * b1 + (1.0 - b1) * g
+            v2[k] = v2[k] * b2 + (1.0 - b2) * (g * g)
+            params[k] = params[k] - lr_t * m[k] / (np.sqrt(v2[k]) + eps_t)
+    return params, m, v2
+
+
+def test_adam_in_chunks_is_textbook_adam_bit_for_bit(monkeypatch):
+    """The chunked step (nn.Adam.CHUNK elements at a time, a speed trick) gives exactly the whole-array numbers,
+    for leaves smaller than, equal to and larger than a chunk."""
+    monkeypatch.setattr(nn.Adam, "CHUNK", 64)
+    rng = np.random.default_rng(5)
+    shapes = {"a": (10, 13), "b": (64,), "c": (3,), "d": (7, 9, 2)}
+    p = {k: rng.normal(size=s).astype(np.float32) for k, s in shapes.items()}
+    ref = {k: v.copy() for k, v in p.items()}
+    seq = [{k: (rng.normal(size=s) * 10 ** rng.uniform(-3, 1)).astype(np.float32) for k, s in shapes.items()}
+           for _ in range(6)]
+    opt = nn.Adam(p, lr=3e-3)
+    for g in seq:
+        opt.step(p, g)
+    ref, m, v = _textbook_adam(ref, seq, 3e-3)
+    for k in shapes:
+        assert p[k].dtype == np.float32 and np.array_equal(p[k], ref[k]), k
+        assert np.array_equal(opt.m[k], m[k]) and np.array_equal(opt.v[k], v[k]), k
+    with pytest.raises(FloatingPointError):                # an inf in the last chunk of a leaf is seen too
+        opt.step(p, dict(seq[0], a=np.where(np.arange(130).reshape(10, 13) == 129, np.inf, 1.0).astype(np.float32)))
+
+
 def test_adam_rejects_a_nonpositive_learning_rate():
     with pytest.raises(TinyOraacError, match="learning rate"):
         nn.Adam({"w": np.zeros(2)}, lr=-1e-3)

@@ -131,9 +131,13 @@ class Adam:
     """Adam (Kingma & Ba 2015) with its own moment state for one network; ``step`` updates params in place.
 
     The moments m, v are pytrees shaped like the parameters, but their leaves are views into two flat
-    vectors, so that a step is a dozen whole-network array operations instead of ten per leaf (the same
-    numbers, elementwise).
+    vectors. A step runs leaf by leaf and, in a large leaf, ``CHUNK`` elements at a time, so that its
+    temporaries stay small: network-sized ones cost page faults (a step on a 1.2M-weight VAE took 13.7 ms so,
+    4.4 ms now, with glibc's default allocator settings; ``benchmarks/profile_oraac.py``). Every element gets
+    the same operations in the same order, so the numbers are those of the whole-array step
+    (``tests/test_nn.py``: bit for bit against a textbook Adam).
     """
+    CHUNK = 1 << 16   # elements per pass: 256 KiB of float32
 
     def __init__(self, params, lr: float, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8):
         if not lr > 0:
@@ -148,22 +152,27 @@ class Adam:
         """One update θ ← θ − lr·m̂/(√v̂ + ε), in place on every leaf; returns ``params``.
 
         Raises :class:`FloatingPointError`, before changing anything, if a gradient has NaN or inf values."""
-        g = np.concatenate([np.ravel(x) for _, x in tree_leaves(grads)]).astype(self._m.dtype, copy=False)  # (n,)
-        if not np.isfinite(g).all():
+        gs = [np.ravel(x).astype(self._m.dtype, copy=False) for _, x in tree_leaves(grads)]
+        # finite iff the float64 sum is: NaN and inf propagate, and float32 values cannot overflow it
+        if not all(np.isfinite(np.sum(g, dtype=np.float64)) for g in gs):
             raise FloatingPointError("the gradient has NaN or inf values")
         self.t += 1
         # bias corrections folded into the step size (same result, fewer array passes)
-        lr_t = self.lr * np.sqrt(1.0 - self.b2 ** self.t) / (1.0 - self.b1 ** self.t)
-        eps_t = self.eps * np.sqrt(1.0 - self.b2 ** self.t)
-        m, v = self._m, self._v
-        m *= self.b1
-        m += (1.0 - self.b1) * g
-        v *= self.b2
-        v += (1.0 - self.b2) * (g * g)
-        delta = F32(lr_t) * m / (np.sqrt(v) + F32(eps_t))                                        # (n,)
+        lr_t = F32(self.lr * np.sqrt(1.0 - self.b2 ** self.t) / (1.0 - self.b1 ** self.t))
+        eps_t = F32(self.eps * np.sqrt(1.0 - self.b2 ** self.t))
         i = 0
-        for _, p in tree_leaves(params):
-            p -= delta[i:i + p.size].reshape(p.shape)
+        for (_, p), g in zip(tree_leaves(params), gs):
+            flat = p.reshape(-1)                      # a view: parameters are contiguous arrays
+            if not np.shares_memory(flat, p):
+                raise TinyOraacError("Adam.step needs contiguous parameter arrays (np.ascontiguousarray)")
+            for a in range(0, p.size, self.CHUNK):
+                b = min(a + self.CHUNK, p.size)
+                m, v, gc = self._m[i + a:i + b], self._v[i + a:i + b], g[a:b]
+                m *= self.b1
+                m += (1.0 - self.b1) * gc
+                v *= self.b2
+                v += (1.0 - self.b2) * (gc * gc)
+                flat[a:b] -= lr_t * m / (np.sqrt(v) + eps_t)
             i += p.size
         return params
 
