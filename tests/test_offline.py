@@ -95,7 +95,7 @@ def test_sweep_skips_finished_runs_and_takes_any_executor(small_hopper, tmp_path
     calls = []
     monkeypatch.setattr(offline.data, "load", lambda *a, **k: small_hopper)
     real_run = offline.run
-    monkeypatch.setattr(offline, "run", lambda cfg, out, dataset=None: calls.append(cfg.seed) or real_run(cfg, out))
+    monkeypatch.setattr(offline, "run", lambda cfg, out, **kw: calls.append(cfg.seed) or real_run(cfg, out, **kw))
     jobs = table.make_jobs(["hopper-medium"], ["Behavior"], 3, tmp_path)
     with cf.ThreadPoolExecutor(2) as ex:
         table.sweep(jobs, executor=ex, log=lambda *_: None)

@@ -2,7 +2,8 @@
 
 The command is ``python -m tinyoraac.table`` (``tinyoraac/table.py``). The sweep is a list of independent jobs (one ``offline.OfflineConfig`` each) handed to a
 ``concurrent.futures`` executor: the local default is a process pool with one BLAS thread per worker;
-``sweep(jobs, executor=...)`` takes any other executor (a cluster's) unchanged. A job whose
+``sweep(jobs, executor=...)`` takes any other executor unchanged (a Dask cluster's: ``experiments/cluster.py``,
+docs/cluster.md). A job whose
 ``OUT/<dataset>/<row>/seed<k>/results.json`` exists with the same settings is skipped, so an interrupted
 sweep resumes where it stopped and a larger sweep reuses a smaller one. The table prints CVaR_0.1, Mean and
 Duration as mean (std) over seeds per dataset block, each beside the paper's figure, and is written to
@@ -20,8 +21,10 @@ from pathlib import Path
 from ..envs.mujoco import MAIN_DATASETS  # noqa: F401  (Table 1's datasets: budget.py and the command read them here)
 from ..lib import process
 from ..metrics import mean_std
+from ..training import checkpoint
 from ..utils import TinyOraacError
 from . import offline
+from .algorithms import ALGORITHMS
 
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())["table1_offline_mujoco"]
 METRICS = ("cvar_0.1", "mean", "duration")
@@ -102,10 +105,24 @@ def _start_worker(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
+    """The step a run in ``folder`` will continue from: that of a checkpoint with the run's settings, else None."""
+    if not checkpoint.exists(folder) or ALGORITHMS[cfg.algo].config is None:
+        return None
+    try:
+        _, meta = checkpoint.load_raw(folder)
+    except (OSError, ValueError, TinyOraacError):
+        return None  # unreadable: the run starts afresh
+    same = meta.get("config") == checkpoint.jsonable(cfg.agent_config().to_dict())
+    return int(meta["step"]) if same else None
+
+
 def _run_job(args) -> str:
-    cfg, folder = args
-    offline.run(cfg, folder)
-    return str(folder)
+    """One run, in whichever process the executor chose; what the sweep logs of it."""
+    cfg, folder, checkpoint_every = args
+    step = resumes_at(folder, cfg)
+    offline.run(cfg, folder, checkpoint_every=checkpoint_every)
+    return str(folder) + ("" if step is None else f" (resumed from its checkpoint at step {step})")
 
 
 def make_jobs(datasets, rows, seeds, out, lambdas=(None,), **overrides) -> list:
@@ -121,10 +138,15 @@ def make_jobs(datasets, rows, seeds, out, lambdas=(None,), **overrides) -> list:
     return jobs
 
 
-def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log=print) -> list:
-    """Run the jobs not yet done; returns the folders of all jobs. Workers use one BLAS thread each."""
-    todo = [(cfg, folder) for _, cfg, folder in jobs if not is_done(folder, cfg)]
-    log(f"{len(jobs)} runs: {len(jobs) - len(todo)} already done, {len(todo)} to run on {workers} worker(s)")
+def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log=print,
+          checkpoint_every: int = 1000) -> list:
+    """Run the jobs not yet done; returns the folders of all jobs. Workers use one BLAS thread each.
+
+    Every run saves a checkpoint every ``checkpoint_every`` steps, from which a run stopped with its worker
+    continues (bit for bit the uninterrupted run) when the sweep, or the executor, runs it again."""
+    todo = [(cfg, folder, checkpoint_every) for _, cfg, folder in jobs if not is_done(folder, cfg)]
+    where = f"{workers} worker(s)" if executor is None else getattr(executor, "description", "the given executor")
+    log(f"{len(jobs)} runs: {len(jobs) - len(todo)} already done, {len(todo)} to run on {where}")
     if todo and executor is None and workers <= 1:
         for i, job in enumerate(todo):
             log(f"[{i + 1}/{len(todo)}] {_run_job(job)}")
