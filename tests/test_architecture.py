@@ -30,7 +30,8 @@ LAYERS = {
     6: ["tinyoraac.plots", "tinyoraac.plots.common", "tinyoraac.plots.car", "tinyoraac.plots.offline"],
     7: ["tinyoraac.experiments", "tinyoraac.experiments.algorithms", "tinyoraac.experiments.offline",
         "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
-        "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.coursework"],
+        "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.experiments.cluster",
+        "tinyoraac.coursework"],
     8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
         "tinyoraac.owcpg", "tinyoraac.behavior"],                                                    # commands
     9: ["tinyoraac"],   # the package's face: old module names (MOVED) and the gymnasium ids (envs/ids.py)
@@ -166,7 +167,8 @@ def test_the_learning_core_knows_nothing_of_populations_processes_or_commands():
 
 def test_only_entry_points_make_process_wide_settings():
     allowed = {"tinyoraac.car", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.owcpg",
-               "tinyoraac.experiments.car", "tinyoraac.experiments.table", "tinyoraac.lib.process"}
+               "tinyoraac.experiments.car", "tinyoraac.experiments.table", "tinyoraac.experiments.cluster",
+               "tinyoraac.lib.process"}
     callers = set()
     for name, path in modules().items():
         for node in ast.walk(ast.parse(path.read_text())):

@@ -4,9 +4,11 @@
     python -m tinyoraac.table --datasets hopper-medium --rows O-RAAC_0.1 O-D4PG --seeds 3 --steps 5000
     python -m tinyoraac.table --lambdas 0.05 0.1 0.25 0.5 1.0 --rows O-RAAC_0.1     # the λ ablation
     python -m tinyoraac.table --rows O-RAAC_0.1 O-D4PG --set batch_size=64        # an agent setting, own folders
+    python -m tinyoraac.table --executor dask --address tcp://HOST:8786 --out /shared/table   # on a Dask cluster
 
 The sweep is ``tinyoraac/experiments/table.py`` (``from tinyoraac import table`` gives its functions too); this is
-its command line, the entry point that sets the process-wide settings first (one BLAS thread per run).
+its command line, the entry point that sets the process-wide settings first (one BLAS thread per run). With
+``--executor dask`` the runs go to the workers of a Dask scheduler (``experiments/cluster.py``, docs/cluster.md).
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from . import data  # noqa: E402
+from .experiments import cluster  # noqa: E402  (imports Dask only when --executor dask asks for it)
 from .experiments.algorithms import BUDGETS  # noqa: E402
 from .experiments.table import *  # noqa: E402,F401,F403  (the sweep's names, for ``from tinyoraac import table``)
 from .experiments.table import (MAIN_DATASETS, ROWS, collect, distortion_rows, make_jobs, markdown, sweep,  # noqa: E402
@@ -34,7 +37,16 @@ def main(argv=None) -> None:
     p.add_argument("--distortion", nargs="*", default=[], metavar="SPEC",
                    help="add an O-RAAC row per distortion (cvar:0.3, my_risk.py:fn, module:fn)")
     p.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per (dataset, row)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (one BLAS thread each)")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (one BLAS thread each)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where the runs go: a local process pool of --workers (default) or a Dask cluster")
+    p.add_argument("--address", metavar="tcp://HOST:PORT", help="the Dask scheduler (with --executor dask)")
+    p.add_argument("--scheduler-file", metavar="PATH",
+                   help="or the file the scheduler wrote (dask scheduler --scheduler-file PATH; SLURM set-ups)")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long to try to reach the scheduler (default 10)")
+    p.add_argument("--checkpoint-every", type=int, default=1000, metavar="STEPS",
+                   help="steps between a run's checkpoints, from which a stopped run continues (default 1000)")
     p.add_argument("--steps", type=int, default=None, help="gradient steps per run (default: the preset's)")
     p.add_argument("--preset", default="cpu", help=f"one of {sorted(BUDGETS)}")
     p.add_argument("--lambdas", type=float, nargs="*", default=None, help="λ values: the ablation sweep")
@@ -49,6 +61,13 @@ def main(argv=None) -> None:
     p.add_argument("--no-figures", action="store_true", help="write the table only")
     p.add_argument("--report-only", action="store_true", help="run nothing: the table of the runs finished so far")
     a = p.parse_args(argv)
+    if a.executor == "local" and (a.address or a.scheduler_file):
+        p.exit(2, "error: --address and --scheduler-file are for --executor dask\n")
+    if a.checkpoint_every < 1:
+        p.exit(2, "error: --checkpoint-every must be at least 1\n")
+    client = None
+    if a.executor == "dask":
+        a.out = str(Path(a.out).resolve())  # the workers write there: a relative path would be theirs, not ours
     try:
         rows = list(dict.fromkeys(a.rows + distortion_rows(a.distortion)))
         agent = parse_settings(a.agent, "a field of tinyoraac.oraac.Config (or of the row's algorithm)")
@@ -56,11 +75,23 @@ def main(argv=None) -> None:
                          preset=a.preset, eval_every=a.eval_every, eval_episodes=a.eval_episodes, final_episodes=a.final_episodes,
                          data_size=a.data_size, agent=agent)
         if not a.report_only:
+            if a.executor == "dask":
+                client = cluster.connect(a.address, a.scheduler_file, a.connect_timeout)
             for name in a.datasets:  # make missing datasets once, here, rather than in every worker at once
                 data.load(name, size=a.data_size)
-            sweep(jobs, a.workers)
+            executor = cluster.DaskExecutor(client) if client is not None else None
+            sweep(jobs, a.workers, executor=executor, checkpoint_every=a.checkpoint_every)
+    except cluster.ClusterError as e:
+        p.exit(2, f"error: {e}\n")
     except TinyOraacError as e:
         raise SystemExit(f"error: {e}")
+    except Exception as e:
+        if client is None or cluster.failure(e) is None:
+            raise
+        raise SystemExit(f"error: {cluster.failure(e)}")
+    finally:
+        if client is not None:
+            client.close()
     table = collect(jobs)
     text = markdown(table)
     print(text)
