@@ -84,7 +84,7 @@ def connect(address: str | None = None, scheduler_file: str | Path | None = None
 
 def worker_count(client) -> int:
     """The workers connected to the scheduler now."""
-    return len(client.scheduler_info(n_workers=-1)["workers"])
+    return len(client.nthreads())
 
 
 class DaskExecutor(cf.Executor):
