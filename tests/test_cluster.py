@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-distributed = pytest.importorskip("distributed", reason="needs Dask distributed: pip install 'tinyoraac[cluster]'")
+for _module in ("distributed", "threadpoolctl"):
+    pytest.importorskip(_module, reason=f"needs {_module}: pip install 'tinyoraac[cluster]' (CI installs it)")
 
 from tinyoraac import data  # noqa: E402
 from tinyoraac import table as command  # noqa: E402
@@ -21,11 +22,14 @@ from tinyoraac.experiments import cluster, table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BLAS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-# Two short runs with a checkpoint every 50 of their 600 steps (a few seconds each on one core).
-SIZES = ["batch_size=16", "vae_hidden=[16,16]", "critic_width=16"]
+# Two short runs (a few seconds each on one core), with a checkpoint every 50 of their 600 steps.
 TINY = dict(steps=600, eval_every=200, eval_episodes=1, final_episodes=2, data_size=2000,
             agent={"batch_size": 16, "vae_hidden": [16, 16], "critic_width": 16})
 ROWS = ["O-RAAC_0.1", "O-D4PG"]
+# The same sweep as the command's options.
+OPTIONS = ["--datasets", "hopper-medium", "--rows", *ROWS, "--seeds", "1", "--checkpoint-every", "50", "--no-figures",
+           *[x for k, v in TINY.items() if k != "agent" for x in (f"--{k.replace('_', '-')}", str(v))],
+           *[x for k, v in TINY["agent"].items() for x in ("--set", f"{k}={json.dumps(v)}")]]
 
 
 def environment(one_blas_thread: bool = True) -> dict:
@@ -98,9 +102,7 @@ def test_a_worker_killed_mid_run_loses_nothing_and_the_results_are_the_local_one
 
     out = tmp_path / "dask"
     cmd = [sys.executable, "-m", "tinyoraac.table", "--executor", "dask", "--address", address, "--out", str(out),
-           "--datasets", "hopper-medium", "--rows", *ROWS, "--seeds", "1", "--steps", "600", "--eval-every", "200",
-           "--eval-episodes", "1", "--final-episodes", "2", "--data-size", "2000", "--checkpoint-every", "50",
-           "--no-figures", *[x for s in SIZES for x in ("--set", s)]]
+           *OPTIONS]
     sweep = subprocess.Popen(cmd, env=environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     folders = [folder for _, _, folder in table.make_jobs(["hopper-medium"], ROWS, 1, out, **TINY)]
     try:
@@ -178,3 +180,11 @@ def test_connect_refuses_a_bad_address_and_a_missing_scheduler_file(tmp_path):
     with pytest.raises(cluster.ClusterError, match="dask scheduler --scheduler-file"):
         cluster.connect(scheduler_file=tmp_path / "s.json", timeout=0.5)
     assert time.monotonic() - t0 < 5
+
+
+def test_a_run_whose_workers_kept_dying_is_one_line_that_says_what_to_do():
+    from types import SimpleNamespace
+    from distributed.scheduler import KilledWorker
+    message = cluster.failure(KilledWorker("_on_worker-1", SimpleNamespace(address="tcp://10.0.0.7:4000"), 3))
+    assert "\n" not in message and "tcp://10.0.0.7:4000" in message and "run the command again" in message
+    assert cluster.failure(ValueError("a bug")) is None                     # anything else keeps its traceback

@@ -85,6 +85,11 @@ def main(argv=None) -> None:
         p.exit(2, f"error: {e}\n")
     except TinyOraacError as e:
         raise SystemExit(f"error: {e}")
+    except KeyboardInterrupt:
+        if client is None:  # the local sweep: as before
+            raise
+        p.exit(130, "interrupted: the runs already on the workers finish and keep their results; run the command "
+                    "again to continue the others\n")
     except Exception as e:
         if client is None or cluster.failure(e) is None:
             raise
