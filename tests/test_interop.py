@@ -69,7 +69,7 @@ def test_a_task_made_by_id_steps_as_make_env_and_rebuilds_from_its_spec(name):
 
 
 @pytest.mark.filterwarnings("ignore:.*(different from the unwrapped|observation space m)")   # the checker's notes
-@pytest.mark.parametrize("env_id", [car.ENV_ID] + [mujoco.task_id(n) for n in mujoco.MAIN_DATASETS])
+@pytest.mark.parametrize("env_id", [car.ENV_ID] + [mujoco.task_id(n) for n in mujoco.DATASETS])
 def test_gymnasium_env_checker_passes(env_id):
     """On the wrapped env, where the stochastic reward is; the notes filtered are that it is wrapped and that
     MuJoCo's observation bounds are infinite."""
