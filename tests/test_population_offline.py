@@ -169,9 +169,10 @@ def test_the_sweep_trains_a_rows_seeds_as_one_population_with_the_files_of_solo_
     ds = hopper_dataset()
     monkeypatch.setattr(offline.data, "load", lambda *a, **k: ds)
     jobs = lambda out, seeds=3: table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "Behavior"], seeds, out, **SMALL)
-    units = table.populations([(c, f) for _, c, f in jobs(tmp_path / "x")], workers=1)
+    units = table.populations([(c, f, 1000) for _, c, f in jobs(tmp_path / "x")], workers=1)
     assert sorted(map(len, units)) == [1, 1, 1, 3]             # O-RAAC_0.1's seeds together, Behavior alone
-    assert sorted(map(len, table.populations([(c, f) for _, c, f in jobs(tmp_path / "x")][:3], workers=2))) == [1, 2]
+    assert sorted(map(len, table.populations([(c, f, 1000) for _, c, f in jobs(tmp_path / "x")][:3], workers=2))) \
+        == [1, 2]
     o_raac = [j for j in jobs(tmp_path / "solo") if j[0] == "O-RAAC_0.1"]
     table.sweep(o_raac, workers=1, log=lambda *_: None, population=False)          # every seed alone
     mixed = [j for j in jobs(tmp_path / "mixed") if j[0] == "O-RAAC_0.1"]

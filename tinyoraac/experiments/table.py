@@ -2,9 +2,10 @@
 
 The command is ``python -m tinyoraac.table`` (``tinyoraac/table.py``). The sweep is a list of independent jobs (one ``offline.OfflineConfig`` each) handed to a
 ``concurrent.futures`` executor: the local default is a process pool with one BLAS thread per worker;
-``sweep(jobs, executor=...)`` takes any other executor (a cluster's) unchanged. By default the seeds of a
-(dataset, row) go to the executor as one job, trained as one population (``offline.run_population``: the same
-numbers and per-seed files as alone); ``population=False`` (``--no-population``) runs each seed alone. A job whose
+``sweep(jobs, executor=...)`` takes any other executor unchanged (a Dask cluster's: ``experiments/cluster.py``,
+docs/cluster.md). By default the seeds of a (dataset, row) go to the executor as one job, trained as one population
+(``offline.run_population``: the same numbers and per-seed files as alone); ``population=False``
+(``--no-population``) runs each seed alone. A job whose
 ``OUT/<dataset>/<row>/seed<k>/results.json`` exists with the same settings is skipped, so an interrupted
 sweep resumes where it stopped and a larger sweep reuses a smaller one. The table prints CVaR_0.1, Mean and
 Duration as mean (std) over seeds per dataset block, each beside the paper's figure, and is written to
@@ -22,8 +23,10 @@ from pathlib import Path
 from ..envs.mujoco import MAIN_DATASETS  # noqa: F401  (Table 1's datasets: budget.py and the command read them here)
 from ..lib import process
 from ..metrics import mean_std
+from ..training import checkpoint
 from ..utils import TinyOraacError
 from . import offline
+from .algorithms import ALGORITHMS
 
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())["table1_offline_mujoco"]
 METRICS = ("cvar_0.1", "mean", "duration")
@@ -104,17 +107,34 @@ def _start_worker(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
+    """The step a run in ``folder`` will continue from: that of a checkpoint with the run's settings, else None."""
+    if not checkpoint.exists(folder) or ALGORITHMS[cfg.algo].config is None:
+        return None
+    try:
+        _, meta = checkpoint.load_raw(folder)
+    except (OSError, ValueError, TinyOraacError):
+        return None  # unreadable: the run starts afresh
+    same = meta.get("config") == checkpoint.jsonable(cfg.agent_config().to_dict())
+    return int(meta["step"]) if same else None
+
+
 def _run_job(args) -> str:
-    cfg, folder = args
-    offline.run(cfg, folder)
-    return str(folder)
+    """One run, in whichever process the executor chose; what the sweep logs of it."""
+    cfg, folder, checkpoint_every = args
+    step = resumes_at(folder, cfg)
+    offline.run(cfg, folder, checkpoint_every=checkpoint_every)
+    return str(folder) + ("" if step is None else f" (resumed from its checkpoint at step {step})")
 
 
 def _run_population(jobs: list) -> str:
     """The seeds of one (dataset, row) as one population (``offline.run_population``): the same per-seed folders
     and files as their ``_run_job`` s."""
-    offline.run_population([cfg for cfg, _ in jobs], [folder for _, folder in jobs])
-    return ", ".join(str(folder) for _, folder in jobs)
+    steps = [resumes_at(folder, cfg) for cfg, folder, _ in jobs]
+    offline.run_population([cfg for cfg, _, _ in jobs], [folder for _, folder, _ in jobs],
+                           checkpoint_every=jobs[0][2])
+    return ", ".join(str(folder) + ("" if step is None else f" (resumed from its checkpoint at step {step})")
+                     for (_, folder, _), step in zip(jobs, steps))
 
 
 def _run_unit(unit: list) -> str:
@@ -122,13 +142,14 @@ def _run_unit(unit: list) -> str:
 
 
 def populations(todo: list, workers: int = 1) -> list:
-    """The jobs ``todo`` ((cfg, folder) each) as units of work: the seeds of one (dataset, row, settings), i.e. of
-    one folder ``OUT/<dataset>/<row>...``, as one population where the agent allows it (``offline.population_ok``),
+    """The jobs ``todo`` ((cfg, folder, ...) each) as units of work: the seeds of one (dataset, row, settings), i.e.
+    of one folder ``OUT/<dataset>/<row>...``, as one population where the agent allows it (``offline.population_ok``),
     every other job alone. With fewer units than ``workers``, the largest populations are halved to use them all."""
     groups: dict = {}
-    for cfg, folder in todo:
+    for job in todo:
+        cfg, folder = job[:2]
         key = folder.parent if offline.population_ok(cfg) else folder
-        groups.setdefault(key, []).append((cfg, folder))
+        groups.setdefault(key, []).append(job)
     units = list(groups.values())
     while len(units) < workers and max(map(len, units), default=1) > 1:
         big = max(units, key=len)
@@ -151,13 +172,17 @@ def make_jobs(datasets, rows, seeds, out, lambdas=(None,), **overrides) -> list:
 
 
 def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log=print,
-          population: bool = True) -> list:
-    """Run the jobs not yet done; returns the folders of all jobs. Workers use one BLAS thread each. With
+          checkpoint_every: int = 1000, population: bool = True) -> list:
+    """Run the jobs not yet done; returns the folders of all jobs. Workers use one BLAS thread each.
+
+    Every run saves a checkpoint every ``checkpoint_every`` steps, from which a run stopped with its worker
+    continues (bit for bit the uninterrupted run) when the sweep, or the executor, runs it again. With
     ``population`` the seeds of a (dataset, row) train as one population (``populations``; the same numbers and
     files), else each run alone."""
-    todo = [(cfg, folder) for _, cfg, folder in jobs if not is_done(folder, cfg)]
+    todo = [(cfg, folder, checkpoint_every) for _, cfg, folder in jobs if not is_done(folder, cfg)]
     units = populations(todo, workers) if population else [[job] for job in todo]
-    log(f"{len(jobs)} runs: {len(jobs) - len(todo)} already done, {len(todo)} to run on {workers} worker(s)"
+    where = f"{workers} worker(s)" if executor is None else getattr(executor, "description", "the given executor")
+    log(f"{len(jobs)} runs: {len(jobs) - len(todo)} already done, {len(todo)} to run on {where}"
         + (f" as {len(units)} jobs (populations of seeds)" if len(units) < len(todo) else ""))
     todo = units                    # the units of work: a population of seeds, or one run
     if todo and executor is None and workers <= 1:
