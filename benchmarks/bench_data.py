@@ -25,7 +25,10 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--size", type=int, default=40_000, help="transitions per dataset")
     p.add_argument("--names", nargs="+", default=["hopper-medium", "halfcheetah-medium"])
+    p.add_argument("--quick", action="store_true", help="4,000 transitions per dataset (as make bench ARGS=--quick)")
     a = p.parse_args(argv)
+    if a.quick:
+        a.size = min(a.size, 4_000)
     from tinyoraac import data
     print(f"BLAS threads: {blas_threads()}; cores: {os.cpu_count()}; load average: {os.getloadavg()[0]:.2f}")
     print(f"{'dataset':20s} {'processes':>9s} {'seconds':>8s} {'transitions/s':>14s} {'per CPU-second':>15s}")
