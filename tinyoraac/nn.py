@@ -162,9 +162,9 @@ class Adam:
         eps_t = F32(self.eps * np.sqrt(1.0 - self.b2 ** self.t))
         i = 0
         for (_, p), g in zip(tree_leaves(params), gs):
-            flat = p.reshape(-1)                      # a view: parameters are contiguous arrays
-            if not np.shares_memory(flat, p):
+            if not p.flags.c_contiguous:              # then reshape(-1) would copy, and the step be lost
                 raise TinyOraacError("Adam.step needs contiguous parameter arrays (np.ascontiguousarray)")
+            flat = p.reshape(-1)                      # a view
             for a in range(0, p.size, self.CHUNK):
                 b = min(a + self.CHUNK, p.size)
                 m, v, gc = self._m[i + a:i + b], self._v[i + a:i + b], g[a:b]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-
 import sys
 from pathlib import Path
 
@@ -82,5 +81,3 @@ def _run(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
             print(f"{n}: {st['transitions']} transitions, {st['episodes']} episodes, risky "
                   f"{st['risky_fraction']:.2f}, return {st['return_mean']:.1f} (CVaR_0.1 "
                   f"{st['return_cvar_0.1']:.1f}) -> {dataset_path(n, a.size, a.seed, a.cache)}")
-
-

@@ -36,22 +36,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ..envs.mujoco import PAPER_DATASETS, task_id
+from ..envs.mujoco import task_id
 from ..utils import TinyOraacError, atomic_write
+from .generate import DEFAULT_SIZE, dataset_path
 from .readers import STEP_INFOS, _h5py
 from .stats import episode_ends
 
 VERSION = importlib.metadata.version("tinyoraac")
 
 
-
 def minari_id(ds: dict) -> str:
     """``tinyoraac/hopper/medium-v0``; ``-paper`` for the paper's penalties, ``-n{size}-s{seed}`` off the defaults."""
-    from .generate import DEFAULT_SIZE
     m = ds["metadata"]
-    tag = "" if (m.get("size"), m.get("seed")) in ((DEFAULT_SIZE, 0), (None, None)) else f"-n{m['size']}-s{m['seed']}"
-    paper = "-paper" if m["name"] in PAPER_DATASETS else ""
-    return f"tinyoraac/{m['env']}/{m['level']}{paper}{tag}-v0"
+    stem = dataset_path(m["name"], m.get("size", DEFAULT_SIZE), m.get("seed", 0)).stem   # the cache file's name
+    return f"tinyoraac/{m['env']}/{stem.removeprefix(m['env'] + '-')}-v0"
 
 
 def to_d4rl(ds: dict, path) -> Path:

@@ -31,7 +31,6 @@ DEFAULT_SIZE = 200_000
 SHARDS = 2              # episodes are made in 2 independent shards (one seed each), whatever the process count
 
 
-
 # ---------------------------------------------------------------------------------------------------------------
 # Making a dataset: roll out the behaviour policy in SHARDS independent shards
 # ---------------------------------------------------------------------------------------------------------------

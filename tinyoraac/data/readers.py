@@ -123,11 +123,18 @@ def load_minari(folder, env: str | None = None, level: str = "medium", threshold
     meta_file = path.parent / "metadata.json"
     meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
     if "tinyoraac" in meta:
-        return _exported(meta["tinyoraac"], _minari_export(h5py, path), env, threshold, str(path.parent.parent))
+        return _exported(meta["tinyoraac"], _minari_episodes(h5py, path, infos=True), env, threshold,
+                         str(path.parent.parent))
     if env is None:
         raise TinyOraacError(f"{folder} is not a tinyoraac export: pass env= one of {sorted(ENV_IDS)}")
-    parts = {k: [] for k in ("observations", "next_observations", "actions", "rewards", "terminals",
-                             "timeouts")}
+    return _finish(_minari_episodes(h5py, path), env, level, threshold, rng, str(path))
+
+
+def _minari_episodes(h5py, path: Path, infos: bool = False) -> dict:
+    """The episodes of a Minari ``main_data.hdf5`` concatenated in order as dataset arrays (checked), with the
+    per-step infos of a tinyoraac export (``STEP_INFOS``) if ``infos``."""
+    parts: dict = {k: [] for k in ("observations", "next_observations", "actions", "rewards", "terminals",
+                                   "timeouts")}
     with h5py.File(path, "r") as f:
         names = sorted((k for k in f.keys() if k.startswith("episode_")), key=lambda k: int(k.split("_")[1]))
         if not names:
@@ -148,23 +155,11 @@ def load_minari(folder, env: str | None = None, level: str = "medium", threshold
                 if len(v) != T:
                     raise TinyOraacError(f"{where}: {src!r} has {len(v)} entries, expected T = {T}")
                 parts[dst].append(v)
-            if not (parts["terminals"][-1][-1] or parts["timeouts"][-1][-1]):
+            if infos:                             # a tinyoraac export: its per-step infos, its flags as written
+                for k, info in STEP_INFOS.items():
+                    if info in g.get("infos", {}):
+                        parts.setdefault(k, []).append(np.asarray(g["infos"][info][()]))
+            elif not (parts["terminals"][-1][-1] or parts["timeouts"][-1][-1]):
                 parts["timeouts"][-1] = parts["timeouts"][-1].astype(bool).copy()
                 parts["timeouts"][-1][-1] = True  # an episode's last step ends it, flagged or not
-    ds = {k: np.concatenate(v) for k, v in parts.items()}
-    return _finish(ds, env, level, threshold, rng, str(path))
-
-
-def _minari_export(h5py, path: Path) -> dict:
-    """The arrays of a tinyoraac Minari export (data/export.py), episodes concatenated in order."""
-    parts: dict = {}
-    with h5py.File(path, "r") as f:
-        for name in sorted(f.keys(), key=lambda k: int(k.split("_")[1])):
-            g = f[name]
-            obs = np.asarray(g["observations"][()])
-            rows = {"observations": obs[:-1], "next_observations": obs[1:], "actions": g["actions"][()],
-                    "rewards": g["rewards"][()], "terminals": g["terminations"][()], "timeouts": g["truncations"][()],
-                    **{k: g["infos"][info][()] for k, info in STEP_INFOS.items() if info in g.get("infos", {})}}
-            for k, v in rows.items():
-                parts.setdefault(k, []).append(np.asarray(v))
     return {k: np.concatenate(v) for k, v in parts.items()}
