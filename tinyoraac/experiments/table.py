@@ -119,26 +119,18 @@ def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
     return int(meta["step"]) if same else None
 
 
-def _run_job(args) -> str:
-    """One run, in whichever process the executor chose; what the sweep logs of it."""
-    cfg, folder, checkpoint_every = args
-    step = resumes_at(folder, cfg)
-    offline.run(cfg, folder, checkpoint_every=checkpoint_every)
-    return str(folder) + ("" if step is None else f" (resumed from its checkpoint at step {step})")
-
-
-def _run_population(jobs: list) -> str:
-    """The seeds of one (dataset, row) as one population (``offline.run_population``): the same per-seed folders
-    and files as their ``_run_job`` s."""
-    steps = [resumes_at(folder, cfg) for cfg, folder, _ in jobs]
-    offline.run_population([cfg for cfg, _, _ in jobs], [folder for _, folder, _ in jobs],
-                           checkpoint_every=jobs[0][2])
-    return ", ".join(str(folder) + ("" if step is None else f" (resumed from its checkpoint at step {step})")
-                     for (_, folder, _), step in zip(jobs, steps))
-
-
 def _run_unit(unit: list) -> str:
-    return _run_job(unit[0]) if len(unit) == 1 else _run_population(unit)
+    """One unit of work, in whichever process the executor chose: a run alone (``offline.run``), or the seeds of
+    one (dataset, row) as one population (``offline.run_population``: the same per-seed folders and files).
+    Returns what the sweep logs of it."""
+    cfgs, folders, checkpoint_every = [job[0] for job in unit], [job[1] for job in unit], unit[0][2]
+    steps = [resumes_at(folder, cfg) for cfg, folder in zip(cfgs, folders)]
+    if len(unit) == 1:
+        offline.run(cfgs[0], folders[0], checkpoint_every=checkpoint_every)
+    else:
+        offline.run_population(cfgs, folders, checkpoint_every=checkpoint_every)
+    return ", ".join(str(folder) + ("" if step is None else f" (resumed from its checkpoint at step {step})")
+                     for folder, step in zip(folders, steps))
 
 
 def populations(todo: list, workers: int = 1) -> list:
