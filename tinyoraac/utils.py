@@ -73,6 +73,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: 
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix, dir=path.parent)
         os.close(fd)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide the file from the class sharing a cache
     except OSError as e:
         raise TinyOraacError(f"cannot write to folder {path.parent}: {e.strerror}. "
                              f"Choose a writable output folder (--out) or free some space.") from e
@@ -81,6 +82,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: 
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        _sync_folder(path.parent)  # the rename itself survives a power cut
     except OSError as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -91,6 +93,27 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: 
             os.unlink(tmp)
         raise
     return path
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _sync_folder(folder: Path) -> None:
+    """fsync a folder, so that a rename in it is on disk (POSIX; a no-op where folders cannot be opened)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_json(path: str | os.PathLike, obj) -> Path:

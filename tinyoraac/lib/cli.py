@@ -1,0 +1,264 @@
+"""One command-line language for every ``python -m tinyoraac.X``: options made from a config dataclass, one
+converter of values by a field's type, one check of output folders, one error wrapper.
+
+- ``add_fields(parser, Config, ...)`` gives each field ``name`` an option ``--name`` (underscores as dashes)
+  whose type comes from the field's annotation, whose help text is the comment written beside the field in the
+  source, and whose default is the field's. The parsed value is ``None`` unless the user gave the option, so
+  ``given(args, Config)`` returns only what was typed (explicit options win over ``--quick``, say).
+- ``settings(["batch_size=64"], Config)`` converts ``--set KEY=VALUE`` by the field's type and lists the valid
+  keys when one is wrong.
+- ``command(body)`` runs a command's ``body(argv)``: a :class:`UsageError` (a wrong invocation) exits 2, any
+  other ``TinyOraacError`` or a ``DivergenceError`` (a runtime failure) exits 1, each as one line
+  ``error: ...``; Ctrl-C exits 130 with the message of where the work was saved. No traceback for any of them.
+  Errors raised inside worker processes arrive as the same exception (the pools pickle it) and read the same.
+
+The words, the same in every command: ``--seeds`` is a list of seeds; ``--out`` is where the command writes;
+``--resume`` continues the work saved in ``--out`` and is an error when there is none; ``--cache DIR`` is the
+cache folder (``$TINYORAAC_CACHE``; datasets in ``DIR/datasets``).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import io
+import json
+import math
+import os
+import sys
+import tokenize
+import typing
+from pathlib import Path
+
+from ..utils import DivergenceError, TinyOraacError
+
+
+class UsageError(TinyOraacError):
+    """A wrong invocation: an unknown name, a value outside its domain, an output that cannot be written."""
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Options from a config dataclass
+# ---------------------------------------------------------------------------------------------------------------
+def comments(cls) -> dict[str, str]:
+    """``{field: the comment beside it in the source}`` for ``cls`` and the dataclasses it inherits from."""
+    out: dict[str, str] = {}
+    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+        try:
+            source = inspect.getsource(klass)
+        except (OSError, TypeError):
+            continue
+        tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
+        body = next(len(t.string) for t in tokens if t.type == tokenize.INDENT)  # the class body's column
+        line_name: dict[int, str] = {}
+        for tok in tokens:
+            if tok.type == tokenize.NAME and tok.start[1] == body and tok.start[0] not in line_name:
+                line_name[tok.start[0]] = tok.string
+            elif tok.type == tokenize.COMMENT and tok.start[0] in line_name:
+                out[line_name[tok.start[0]]] = tok.string.lstrip("#").strip()
+    return {k: v for k, v in out.items() if k in {f.name for f in dataclasses.fields(cls)}}
+
+
+def field_type(cls, name: str):
+    """``(kind, optional)`` of a field: kind is int, float, bool, str, tuple or dict (``object``: str)."""
+    hint = typing.get_type_hints(cls)[name]
+    args = typing.get_args(hint)
+    optional = type(None) in args
+    if optional:
+        hint = next(a for a in args if a is not type(None))
+    hint = typing.get_origin(hint) or hint
+    return {object: str, list: tuple}.get(hint, hint), optional
+
+
+def convert(text: str, kind, optional: bool = False, element=None):
+    """``text`` as a value of ``kind``: ValueError naming what is allowed if it is not one."""
+    if optional and text.strip().lower() in ("none", "null"):
+        return None
+    if kind is bool:
+        low = text.strip().lower()
+        if low in ("true", "1", "yes", "on"):
+            return True
+        if low in ("false", "0", "no", "off"):
+            return False
+        raise ValueError("true or false")
+    if kind is int:
+        try:
+            return int(text)
+        except ValueError:
+            raise ValueError("a whole number") from None
+    if kind is float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError("a number") from None
+        if not math.isfinite(value):
+            raise ValueError("a finite number")
+        return value
+    if kind is tuple:
+        items = json.loads(text) if text.strip().startswith("[") else [t for t in text.split(",") if t.strip()]
+        return tuple(convert(str(x), element or str) for x in items)
+    if kind is dict:
+        value = json.loads(text)
+        if not isinstance(value, dict):
+            raise ValueError('a JSON object such as {"noise": 0.3}')
+        return value
+    return text
+
+
+def _element(default):
+    """The element type of a tuple field, from its default (ints for ``(64, 64)``)."""
+    return type(default[0]) if isinstance(default, tuple) and default else str
+
+
+def add_fields(parser: argparse.ArgumentParser, cls, names=None, flags: dict | None = None,
+               help: dict | None = None, positive=(), nonnegative=()) -> None:
+    """An option per field of ``cls`` (``names``: those, in that order). ``flags`` renames options
+    (``{"env_steps": "--steps"}``), ``help`` replaces help texts; ``positive`` and ``nonnegative`` fields refuse
+    values below 1 and below 0. Every option's parsed value is ``None`` unless given (see :func:`given`)."""
+    notes, fields = comments(cls), {f.name: f for f in dataclasses.fields(cls)}
+    for name in names or fields:
+        f = fields[name]
+        kind, optional = field_type(cls, name)
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        text = (help or {}).get(name) or notes.get(name) or name.replace("_", " ")
+        text = text.replace("%", "%%") + (f" (default: {_show(default)})" if default not in (None, "", ()) else "")
+        flag = (flags or {}).get(name, "--" + name.replace("_", "-"))
+        bound = 1 if name in positive else 0 if name in nonnegative else None
+        kw = dict(dest=name, default=None, help=text)
+        if kind is bool:
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
+        elif kind is tuple:
+            parser.add_argument(flag, nargs="+", type=_typed(_element(default), bound), metavar=name.upper(), **kw)
+        else:
+            parser.add_argument(flag, type=_typed(kind, bound, optional), metavar=_metavar(kind, name), **kw)
+
+
+def _show(default) -> str:
+    return " ".join(map(str, default)) if isinstance(default, tuple) else str(default)
+
+
+def _metavar(kind, name: str) -> str:
+    return {int: "N", float: "X"}.get(kind, name.upper())
+
+
+def _typed(kind, bound=None, optional=False):
+    """An argparse ``type``: the value converted by ``kind`` and checked against ``bound``."""
+    def parse(text: str):
+        try:
+            value = convert(text, kind, optional)
+        except (ValueError, json.JSONDecodeError) as e:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {e}") from None
+        if bound is not None and value is not None and value < bound:
+            raise argparse.ArgumentTypeError(f"{text} is not allowed: it must be {'at least 1' if bound else '≥ 0'}")
+        return value
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def given(args: argparse.Namespace, cls, names=None) -> dict:
+    """The fields of ``cls`` the user gave on the command line (tuples as tuples)."""
+    names = names or [f.name for f in dataclasses.fields(cls)]
+    return {n: getattr(args, n) if not isinstance(getattr(args, n), list) else tuple(getattr(args, n))
+            for n in names if getattr(args, n, None) is not None}
+
+
+def settings(items, cls, exclude=(), what: str | None = None) -> dict:
+    """``--set KEY=VALUE`` items as ``{KEY: value}`` converted by the type of the field KEY of ``cls`` (a
+    dataclass, or a tuple of them: the first that has KEY); a :class:`UsageError` lists the valid keys for an
+    unknown one and names the type for a wrong value."""
+    classes = cls if isinstance(cls, tuple) else (cls,)
+    fields = {}
+    for c in reversed(classes):
+        fields.update({f.name: (c, f) for f in dataclasses.fields(c) if f.name not in exclude})
+    what = what or " or ".join(f"a field of {c.__module__.replace('tinyoraac.', '')}.{c.__name__}" for c in classes)
+    out = {}
+    for item in items:
+        key, eq, text = item.partition("=")
+        if not eq:
+            raise UsageError(f"--set {item!r}: write KEY=VALUE, KEY {what}: {', '.join(sorted(fields))}")
+        if key not in fields:
+            raise UsageError(f"--set {key}=...: {key!r} is not {what}; valid keys: {', '.join(sorted(fields))}")
+        c, f = fields[key]
+        kind, optional = field_type(c, key)
+        default = f.default if f.default is not dataclasses.MISSING else None
+        try:
+            out[key] = convert(text, kind, optional, element=_element(default))
+        except (ValueError, json.JSONDecodeError) as e:
+            raise UsageError(f"--set {key}={text}: {key} takes {e if str(e) else kind.__name__} "
+                             f"(its default is {_show(default) if default is not None else 'None'})") from None
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Outputs, resumption, the cache
+# ---------------------------------------------------------------------------------------------------------------
+def check_out(path, flag: str = "--out") -> Path:
+    """``path`` as an output folder that exists or can be made, and can be written: else a :class:`UsageError`
+    naming it. Nothing is created."""
+    path = Path(path).expanduser()
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{flag} {path}: that is a file; {flag} names a folder to write into")
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UsageError(f"{flag} {path}: {probe} is a file, so the folder cannot be made; choose another {flag}")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {path}: {probe} is not writable; choose another {flag}")
+    return path
+
+
+def check_file_out(path, flag: str = "--out") -> Path:
+    """``path`` as an output file whose folder can be written (``check_out`` of the folder); not a folder."""
+    path = Path(path).expanduser()
+    if path.is_dir():
+        raise UsageError(f"{flag} {path}: that is a folder; {flag} names the file to write")
+    check_out(path.parent if str(path.parent) else Path("."), flag)
+    return path
+
+
+def nothing_to_resume(out, what: str = "run") -> UsageError:
+    """The error of ``--resume`` on a folder that holds nothing to continue."""
+    return UsageError(f"--resume: nothing to resume in {out} (no saved {what} there); run without --resume to "
+                      f"start, or give the --out of the interrupted run")
+
+
+def use_cache(folder) -> None:
+    """``--cache DIR``: this process and the workers it starts use ``DIR`` as ``$TINYORAAC_CACHE``."""
+    if folder is not None:
+        os.environ["TINYORAAC_CACHE"] = str(check_out(folder, "--cache").resolve())
+
+
+def add_cache(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--cache", metavar="DIR", default=None,
+                        help="the cache folder, as $TINYORAAC_CACHE (datasets in DIR/datasets; default "
+                             "$TINYORAAC_CACHE, else ~/.cache/tinyoraac)")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The error wrapper of every entry point
+# ---------------------------------------------------------------------------------------------------------------
+def command(body, argv=None, prog: str = "tinyoraac") -> int:
+    """Run ``body(argv)`` (a command's work, returning its exit status or None) with the shared error handling:
+    exit 2 for a :class:`UsageError`, 1 for another ``TinyOraacError`` or a ``DivergenceError``, 130 for Ctrl-C;
+    one line ``prog: error: ...`` on stderr each time. argparse's own usage errors exit 2 as always."""
+    try:
+        status = body(argv)
+    except UsageError as e:
+        return _fail(prog, e, 2)
+    except (TinyOraacError, DivergenceError) as e:
+        return _fail(prog, e, 1)
+    except KeyboardInterrupt as e:  # TrainingInterrupted says where the run was saved
+        text = str(e) or "interrupted"
+        print(f"\n{prog}: {text}", file=sys.stderr)
+        return 130
+    return int(status or 0)
+
+
+def _fail(prog: str, e: BaseException, status: int) -> int:
+    print(f"{prog}: error: {' '.join(str(e).split())}", file=sys.stderr)
+    return status
+
+
+__all__ = ["UsageError", "comments", "field_type", "convert", "add_fields", "given", "settings", "check_out",
+           "check_file_out", "nothing_to_resume", "use_cache", "add_cache", "command"]
