@@ -27,7 +27,7 @@ TINY = dict(steps=600, eval_every=200, eval_episodes=1, final_episodes=2, data_s
             agent={"batch_size": 16, "vae_hidden": [16, 16], "critic_width": 16})
 ROWS = ["O-RAAC_0.1", "O-D4PG"]
 # The same sweep as the command's options.
-OPTIONS = ["--datasets", "hopper-medium", "--rows", *ROWS, "--seeds", "1", "--checkpoint-every", "50", "--no-figures",
+OPTIONS = ["--datasets", "hopper-medium", "--rows", *ROWS, "--seeds", "0", "--checkpoint-every", "50", "--no-figures",
            *[x for k, v in TINY.items() if k != "agent" for x in (f"--{k.replace('_', '-')}", str(v))],
            *[x for k, v in TINY["agent"].items() for x in ("--set", f"{k}={json.dumps(v)}")]]
 
@@ -137,16 +137,15 @@ def test_a_worker_killed_mid_run_loses_nothing_and_the_results_are_the_local_one
 
 # ------------------------------------------------------------------------------------------ errors, before work
 def run_command(capsys, *args) -> tuple[int, str]:
-    with pytest.raises(SystemExit) as e:
-        command.main(["--datasets", "hopper-medium", "--rows", "Behavior", "--seeds", "1", *args])
-    return e.value.code, capsys.readouterr().err
+    code = command.main(["--datasets", "hopper-medium", "--rows", "Behavior", "--seeds", "1", *args])
+    return code, capsys.readouterr().err
 
 
 def test_the_cluster_options_need_each_other(capsys, tmp_path):
     code, err = run_command(capsys, "--executor", "dask", "--out", str(tmp_path))
     assert code == 2 and err.count("\n") == 1 and "--address tcp://HOST:PORT" in err and "--scheduler-file" in err
     code, err = run_command(capsys, "--address", "tcp://127.0.0.1:8786", "--out", str(tmp_path))
-    assert code == 2 and err == "error: --address and --scheduler-file are for --executor dask\n"
+    assert code == 2 and err == "python -m tinyoraac.table: error: --address and --scheduler-file are for --executor dask\n"
     assert not any(tmp_path.iterdir())                                      # nothing was made
 
 
@@ -165,7 +164,7 @@ def test_an_unreachable_scheduler_is_a_one_line_error_within_the_timeout(tmp_pat
                           f"tcp://127.0.0.1:{port}", "--connect-timeout", "1", "--rows", "Behavior", "--out",
                           str(tmp_path / "t")], capture_output=True, text=True, env=environment(), timeout=60)
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
-    assert out.stderr.strip().splitlines() == [f"error: cannot reach a Dask scheduler at tcp://127.0.0.1:{port} "
+    assert out.stderr.strip().splitlines() == [f"python -m tinyoraac.table: error: cannot reach a Dask scheduler at tcp://127.0.0.1:{port} "
                                                "within 1 s: is `dask scheduler` running there, and the port open? "
                                                "(docs/cluster.md)"]
     assert time.monotonic() - t0 < 30 and not (tmp_path / "t").exists()

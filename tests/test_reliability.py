@@ -83,7 +83,7 @@ def test_sigkill_then_resume_gives_exactly_the_uninterrupted_parameters(cache, u
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (tmp_path / "results.json").exists(), "the run finished before it could be killed"
-    resumed = subprocess.run([sys.executable, "-m", "tinyoraac.offline", "--resume", str(tmp_path)],
+    resumed = subprocess.run([sys.executable, "-m", "tinyoraac.offline", "--out", str(tmp_path), "--resume"],
                              env=_env(cache), capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr
     assert _same_params(tmp_path, uninterrupted), f"killed after step ≥ {kill_after}"
@@ -101,8 +101,8 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(cache, uninterrupted, 
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
-    assert f"--resume {tmp_path}" in err and "Traceback" not in err
-    resumed = subprocess.run([sys.executable, "-m", "tinyoraac.offline", "--resume", str(tmp_path)],
+    assert f"saved to {tmp_path}; continue with the same command and --resume" in err and "Traceback" not in err
+    resumed = subprocess.run([sys.executable, "-m", "tinyoraac.offline", "--out", str(tmp_path), "--resume"],
                              env=_env(cache), capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0 and _same_params(tmp_path, uninterrupted)
 
@@ -218,9 +218,9 @@ def test_catalogue_truncated_dataset_file_is_regenerated(tmp_path, capsys):
     (["--algo", "bcq"], "unknown algorithm 'bcq'; choose one of"),
     (["--set", "lr_critic=-0.001"], "lr_critic must be positive"),
     (["--distortion", "cvar:1.5"], "alpha must be in (0, 1]"),
-    (["--lam", "-0.5"], "lam (λ) must be ≥ 0"),
+    (["--lam", "-0.5"], "--lam: -0.5 is not allowed: it must be ≥ 0"),
     (["--set", "batch_size=50000"], "larger than the dataset"),
-    (["--resume", "/nonexistent/run"], "no run.json there"),
+    (["--resume", "--out", "/nonexistent/run"], "nothing to resume in /nonexistent/run"),
 ])
 def test_catalogue_bad_names_and_settings_through_the_cli(cache, args, message):
     assert message in _cli_error(cache, "--data-size", "20000", "--steps", "5", *args)
@@ -229,6 +229,96 @@ def test_catalogue_bad_names_and_settings_through_the_cli(cache, args, message):
 def test_catalogue_unknown_table_row_lists_the_valid_ones():
     with pytest.raises(TinyOraacError, match="O-D4PG"):
         table.make_jobs(["hopper-medium"], ["BCQ"], 1, Path("/tmp"))
+
+
+def _refused(command, argv, monkeypatch, capsys, work):
+    """``command.main(argv)`` in this process, with ``work`` (the function that would train) made to fail the
+    test if it is reached: the exit status and the one line of stderr."""
+    monkeypatch.setattr(command, work, lambda *a, **k: pytest.fail(f"{argv} started work"))
+    status = command.main(argv)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    return status, err
+
+
+OFFLINE_CASES = [   # (argv, exit status, fragment): every category of issue 21, for python -m tinyoraac.offline
+    (["--dataset", "hopper-easy"], 2, "unknown dataset 'hopper-easy'; choose one of"),
+    (["--algo", "bcq"], 2, "unknown algorithm 'bcq'; choose one of"),
+    (["--preset", "huge"], 2, "unknown preset 'huge'"),
+    (["--steps", "-5"], 2, "--steps: -5 is not allowed: it must be at least 1"),
+    (["--steps", "0"], 2, "--steps: 0 is not allowed"),
+    (["--eval-episodes", "0"], 2, "--eval-episodes: 0 is not allowed"),
+    (["--final-episodes", "-1"], 2, "--final-episodes: -1 is not allowed"),
+    (["--data-size", "0"], 2, "--data-size: 0 is not allowed"),
+    (["--checkpoint-every", "0"], 2, "--checkpoint-every 0: must be at least 1"),
+    (["--seed", "-1"], 2, "--seed: -1 is not allowed: it must be ≥ 0"),
+    (["--steps", "ten"], 2, "--steps: 'ten' is not a whole number"),
+    (["--set", "batch_size=abc"], 2, "--set batch_size=abc: batch_size takes a whole number"),
+    (["--set", "batch_size=64.5"], 2, "--set batch_size=64.5: batch_size takes a whole number"),
+    (["--set", "gamma=1.5"], 2, "need 0 ≤ gamma ≤ 1"),
+    (["--set", "batch_sise=64"], 2, "'batch_sise' is not a setting of oraac's Config; valid keys: actor_every"),
+    (["--distortion", "cvar:0"], 2, "alpha must be in (0, 1]"),
+    (["--lam", "-0.5"], 2, "--lam: -0.5 is not allowed"),
+    (["--resume"], 2, "--resume continues the run saved in --out: give --out DIR"),
+]
+
+
+@pytest.mark.parametrize("argv, status, message", OFFLINE_CASES)
+def test_catalogue_offline_refuses_before_any_work(argv, status, message, monkeypatch, capsys):
+    from tinyoraac import offline as command
+    got, err = _refused(command, argv, monkeypatch, capsys, "run")
+    assert got == status and message in err and err.startswith("python -m tinyoraac.offline: error:")
+
+
+def test_catalogue_offline_output_and_resume(tmp_path, monkeypatch, capsys):
+    from tinyoraac import offline as command
+    (tmp_path / "file").write_text("x")
+    for argv, message in [(["--out", str(tmp_path / "file")], "that is a file"),
+                          (["--out", "/proc/tinyoraac-run"], "cannot write there"),
+                          (["--out", str(tmp_path / "empty"), "--resume"], "nothing to resume in"),
+                          (["--cache", str(tmp_path / "file")], "--cache")]:
+        status, err = _refused(command, argv, monkeypatch, capsys, "run")
+        assert status == 2 and message in err, (argv, err)
+
+
+TABLE_CASES = [     # the same for python -m tinyoraac.table (``--seeds`` is a list there too)
+    (["--datasets", "hopper-easy"], "unknown dataset 'hopper-easy'"),
+    (["--rows", "BCQ"], "unknown row 'BCQ'; choose from"),
+    (["--seeds", "-1"], "--seeds: -1 is not allowed"),
+    (["--seeds", "0", "0"], "seeds are numbers ≥ 0, each once"),
+    (["--workers", "0"], "--workers: 0 is not allowed"),
+    (["--steps", "-5"], "--steps: -5 is not allowed"),
+    (["--lambdas", "-0.1"], "--lambdas: -0.1 is not allowed"),
+    (["--set", "batch_size=64.5"], "batch_size takes a whole number"),
+    (["--set", "bogus=1"], "'bogus' is not a field of oraac.Config"),
+    (["--distortion", "cvar:2"], "alpha must be in (0, 1]"),
+    (["--preset", "huge"], "unknown preset 'huge'"),
+    (["--address", "tcp://x:1"], "--address and --scheduler-file are for --executor dask"),
+]
+
+
+@pytest.mark.parametrize("argv, message", TABLE_CASES)
+def test_catalogue_table_refuses_before_any_work(argv, message, tmp_path, monkeypatch, capsys):
+    from tinyoraac import table as command
+    status, err = _refused(command, [*argv, "--out", str(tmp_path / "t")], monkeypatch, capsys, "run")
+    assert status == 2 and message in err and err.startswith("python -m tinyoraac.table: error:")
+
+
+def test_catalogue_table_output_and_resume(tmp_path, monkeypatch, capsys):
+    from tinyoraac import table as command
+    (tmp_path / "file").write_text("x")
+    for argv, message in [(["--out", str(tmp_path / "file")], "that is a file"),
+                          (["--out", "/proc/tinyoraac-sweep"], "cannot write there"),
+                          (["--out", str(tmp_path / "empty"), "--resume"], "nothing to resume in")]:
+        status, err = _refused(command, ["--rows", "Behavior", *argv], monkeypatch, capsys, "run")
+        assert status == 2 and message in err, (argv, err)
+
+
+def test_catalogue_every_option_has_a_help_line():
+    from tinyoraac import offline as offline_cli, table as table_cli
+    for p in (offline_cli.parser(), table_cli.parser()):
+        bare = [a.option_strings for a in p._actions if a.option_strings and not (a.help or "").strip()]
+        assert not bare, f"{p.prog}: options without help: {bare}"
 
 
 def test_catalogue_full_disk_keeps_the_old_file(tmp_path, monkeypatch):
@@ -247,7 +337,7 @@ def test_catalogue_full_disk_keeps_the_old_file(tmp_path, monkeypatch):
 
 def test_catalogue_unwritable_output_folder(cache, tmp_path):
     (tmp_path / "a_file").write_text("not a folder")
-    assert "cannot write to folder" in _cli_error(cache, "--data-size", "20000", "--steps", "5",
+    assert "cannot write there (Not a directory)" in _cli_error(cache, "--data-size", "20000", "--steps", "5",
                                                   "--out", str(tmp_path / "a_file" / "run"))
 
 
@@ -291,7 +381,7 @@ def _children(pid):
 @pytest.mark.skipif(not Path("/proc").exists(), reason="needs /proc to find the workers")
 def test_killing_the_sweep_stops_its_workers(cache, tmp_path):
     cmd = [sys.executable, "-m", "tinyoraac.table", "--datasets", "hopper-medium", "--rows", "O-RAAC_0.1",
-           "--seeds", "2", "--steps", "100000", "--data-size", "20000", "--workers", "2", "--no-figures",
+           "--seeds", "0", "1", "--steps", "100000", "--data-size", "20000", "--workers", "2", "--no-figures",
            "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, env=_env(cache), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t0 = time.time()

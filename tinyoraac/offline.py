@@ -1,9 +1,12 @@
 """``python -m tinyoraac.offline``: one offline MuJoCo run of Section 5.2 (train, select, evaluate, write results).
 
     python -m tinyoraac.offline --dataset hopper-medium --algo oraac --distortion cvar:0.1 --seed 0
+    python -m tinyoraac.offline --dataset hopper-medium --set batch_size=64 --out runs/mine
+    python -m tinyoraac.offline --out runs/mine --resume        # continue the interrupted run saved in runs/mine
 
 The run is ``tinyoraac/experiments/offline.py`` (``from tinyoraac import offline`` gives its functions too); this
-is its command line, the entry point that sets the process-wide settings first.
+is its command line, the entry point that sets the process-wide settings first. Its options are the fields of
+``OfflineConfig`` (``lib/cli.py`` makes them, with the fields' comments as help).
 """
 from __future__ import annotations
 
@@ -13,59 +16,89 @@ if __name__ == "__main__":
     process.start()  # one BLAS thread, glibc keeps freed memory: before NumPy is imported
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-from .data import DEFAULT_SIZE  # noqa: E402
+from .baselines import bear, wcpg  # noqa: E402
 from .experiments.offline import *  # noqa: E402,F401,F403  (the run's names, for ``from tinyoraac import offline``)
 from .experiments.offline import ALGORITHMS, BUDGETS, OfflineConfig, label, run, saved_config  # noqa: E402
+from .lib import cli  # noqa: E402
+from .oraac import Config as OraacConfig  # noqa: E402
 from .training import checkpoint  # noqa: E402
-from .utils import DivergenceError, TinyOraacError, TrainingInterrupted, parse_settings  # noqa: E402
+
+PROG = "python -m tinyoraac.offline"
+OPTIONS = [f.name for f in dataclasses.fields(OfflineConfig) if f.name != "agent"]  # agent: --set KEY=VALUE
+AGENT_CONFIGS = {"o-wcpg": wcpg.Config, "bear": bear.Config}  # --set's keys by algorithm (else oraac.Config)
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m tinyoraac.offline", description=__doc__.splitlines()[0])
-    p.add_argument("--dataset", default="hopper-medium", help="dataset name (python -m tinyoraac.data list)")
-    p.add_argument("--algo", default="oraac", help=f"one of {sorted(ALGORITHMS)}")
-    p.add_argument("--distortion", default="cvar:0.1", help="spec (cvar:0.1, cpw:0.71, file.py:fn, module:fn)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--preset", default="cpu", help=f"one of {sorted(BUDGETS)}")
-    p.add_argument("--steps", type=int, default=None, help="gradient steps (default: the preset's)")
-    p.add_argument("--eval-every", type=int, default=None, help="steps between evaluations (default steps/20)")
-    p.add_argument("--eval-episodes", type=int, default=20)
-    p.add_argument("--final-episodes", type=int, default=100)
-    p.add_argument("--lam", type=float, default=None, help="λ (default: the paper's per dataset)")
-    p.add_argument("--data-size", type=int, default=DEFAULT_SIZE)
+def parser() -> argparse.ArgumentParser:
+    p = cli.Parser(prog=PROG, description=__doc__.splitlines()[0])
+    cli.add_fields(p, OfflineConfig, OPTIONS, help={"algo": f"algorithm: one of {sorted(ALGORITHMS)}",
+                                                    "preset": f"network sizes and budget: one of {sorted(BUDGETS)}"},
+                   positive=("steps", "eval_every", "eval_episodes", "final_episodes", "data_size"),
+                   nonnegative=("seed", "data_seed", "lam"))
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a field of the algorithm's Config, e.g. --set gamma=0.9 (repeatable)")
-    p.add_argument("--out", default=None, help="output folder (default runs/offline/DATASET/ALGO/seedN)")
-    p.add_argument("--checkpoint-every", type=int, default=1000, help="save the training state every N steps")
-    p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run saved in DIR")
-    a = p.parse_args(argv)
-    try:
-        agent = parse_settings(a.set, "a setting of the algorithm's Config")
-    except TinyOraacError as e:
-        p.error(str(e))
-    try:
-        cfg = saved_config(a.resume) if a.resume else OfflineConfig(
-            dataset=a.dataset, algo=a.algo, distortion=a.distortion, seed=a.seed, preset=a.preset, steps=a.steps,
-            eval_every=a.eval_every, eval_episodes=a.eval_episodes, final_episodes=a.final_episodes, lam=a.lam,
-            data_size=a.data_size, agent=agent)
-        out = a.resume or a.out or f"runs/offline/{a.dataset}/{label(cfg)}/seed{a.seed}"
-        if a.resume and not checkpoint.exists(a.resume):
-            raise TinyOraacError(f"--resume {a.resume}: no checkpoint there ({checkpoint.FILE} missing)")
-        res = run(cfg, out, checkpoint_every=a.checkpoint_every, resume=True if a.resume else "auto")
-    except (TinyOraacError, DivergenceError) as e:
-        raise SystemExit(f"error: {e}")
-    except TrainingInterrupted as e:
-        print(f"\n{e}", file=sys.stderr)
-        raise SystemExit(130)
+                   help="a field of the algorithm's Config, converted by its type, e.g. --set gamma=0.9 "
+                        "--set actor_hidden=[32,32] (repeatable)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="where the run writes run.json, checkpoints and results (default "
+                        "runs/offline/DATASET/ROW/seedN)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the interrupted run saved in --out, with its saved settings (an error if there "
+                        "is none)")
+    p.add_argument("--checkpoint-every", type=int, default=1000, metavar="STEPS",
+                   help="save the training state every this many steps (default 1000)")
+    cli.add_cache(p)
+    return p
+
+
+def setup(argv=None) -> tuple[OfflineConfig, Path, argparse.Namespace]:
+    """The run's config and folder from the command line, every value checked: nothing has run yet."""
+    a = parser().parse_args(argv)
+    if a.checkpoint_every < 1:
+        raise cli.UsageError(f"--checkpoint-every {a.checkpoint_every}: must be at least 1")
+    typed = cli.given(a, OfflineConfig, OPTIONS)
+    with cli.usage():
+        algo = typed.get("algo", OfflineConfig.algo)
+        agent = cli.settings(a.set, AGENT_CONFIGS.get(algo, OraacConfig), what=f"a setting of {algo}'s Config")
+        if a.resume:
+            if a.out is None:
+                raise cli.UsageError("--resume continues the run saved in --out: give --out DIR")
+            if not checkpoint.exists(a.out):
+                raise cli.nothing_to_resume(a.out, f"checkpoint ({checkpoint.FILE})")
+            cfg = saved_config(a.out)
+            differ = {k: v for k, v in {**typed, **({"agent": agent} if a.set else {})}.items()
+                      if getattr(cfg, k) != v and not (k == "distortion" and v == cfg.resolved()["distortion"])}
+            if differ:
+                raise cli.UsageError(f"--resume {a.out}: the saved run has other settings ("
+                                     + ", ".join(f"{k} {getattr(cfg, k)!r}, not {v!r}" for k, v in differ.items())
+                                     + "); drop those options, or start a new run in another --out")
+        else:
+            cfg = OfflineConfig(**typed, agent=agent)
+        out = cli.check_out(a.out or f"runs/offline/{cfg.dataset}/{label(cfg)}/seed{cfg.seed}")
+        cli.use_cache(a.cache)
+    return cfg, out, a
+
+
+def _main(argv=None) -> int:
+    cfg, out, a = setup(argv)
+    if not a.resume and checkpoint.exists(out):
+        print(f"{PROG}: {out} holds a checkpoint of an earlier run; starting afresh (to continue it instead, add "
+              f"--resume)", file=sys.stderr)
+    res = run(cfg, out, checkpoint_every=a.checkpoint_every, resume=a.resume)
     for key in ("selected", "final"):
         m = res[key]
         print(f"{key:>8}: CVaR_0.1 {m['cvar_0.1']:8.1f}  mean {m['mean']:8.1f}  duration {m['duration']:6.1f}"
               + (f"  risky fraction {m['risky_fraction']:.3f}" if "risky_fraction" in m else "")
               + (f"  (step {m['step']})" if "step" in m else ""))
     print(f"wrote {out}/results.json ({res['runtime_s']:.0f} s)")
+    return 0
+
+
+def main(argv=None) -> int:
+    return cli.command(_main, argv, prog=PROG)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -32,7 +32,7 @@ class TrainingInterrupted(KeyboardInterrupt):
 
     def __init__(self, step: int, folder=None):
         self.step, self.folder = step, folder
-        where = (f"saved to {folder}; continue with --resume {folder}" if folder is not None
+        where = (f"saved to {folder}; continue with the same command and --resume" if folder is not None
                  else "not saved (no checkpoint folder)")
         super().__init__(f"interrupted at step {step}: {where}")
 

@@ -123,7 +123,7 @@ def blas_threads() -> int:
 
 
 def prepare_worker() -> None:
-    """Set up this worker process once, as the local pool's initializer does (``table._start_worker``): one BLAS
+    """Set up this worker process once, as the local pool's initializer does (``process.start_worker``): one BLAS
     thread (for NumPy, already loaded, through threadpoolctl; for processes a run starts, through the
     environment) and glibc keeping freed memory."""
     global _PREPARED

@@ -1,16 +1,14 @@
 """The sweep behind Table 1: datasets × algorithms × seeds, run in worker processes, printed beside the paper.
 
-The command is ``python -m tinyoraac.table`` (``tinyoraac/table.py``). The sweep is a list of independent jobs (one ``offline.OfflineConfig`` each) handed to a
-``concurrent.futures`` executor: the local default is a process pool with one BLAS thread per worker;
-``sweep(jobs, executor=...)`` takes any other executor unchanged (a Dask cluster's: ``experiments/cluster.py``,
-docs/cluster.md). By default the seeds of a (dataset, row) go to the executor as one job, trained as one population
-(``offline.run_population``: the same numbers and per-seed files as alone); ``population=False``
-(``--no-population``) runs each seed alone. A job whose
-``OUT/<dataset>/<row>/seed<k>/results.json`` exists with the same settings is skipped, so an interrupted
-sweep resumes where it stopped and a larger sweep reuses a smaller one. The table prints CVaR_0.1, Mean and
-Duration as mean (std) over seeds per dataset block, each beside the paper's figure, and is written to
-``OUT/table.md`` and ``OUT/table.json`` (``{"config", "datasets": {name: {"algorithms": {row: {"per_seed",
-"summary"}}}}}``).
+The command is ``python -m tinyoraac.table`` (``tinyoraac/table.py``), whose options are ``SweepConfig``'s fields.
+The sweep is a list of independent jobs (one ``offline.OfflineConfig`` each) handed to a ``concurrent.futures``
+executor: the local default is a process pool with one BLAS thread per worker; ``sweep(jobs, executor=...)`` takes
+any other executor unchanged (a Dask cluster's: ``experiments/cluster.py``, docs/cluster.md). By default the seeds
+of a (dataset, row) go to the executor as one job, trained as one population (``offline.run_population``: the same
+numbers and per-seed files as alone); ``population=False`` runs each seed alone. A job whose
+``OUT/<dataset>/<row>/seed<k>/results.json`` exists with the same settings is skipped, so an interrupted sweep
+resumes where it stopped and a larger sweep reuses a smaller one. The table prints CVaR_0.1, Mean and Duration as
+mean (std) over seeds per dataset block, beside the paper's figures (``OUT/table.md``, ``OUT/table.json``).
 """
 from __future__ import annotations
 
@@ -18,8 +16,10 @@ import concurrent.futures as cf
 import json
 import multiprocessing
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import data
 from ..envs.mujoco import MAIN_DATASETS  # noqa: F401  (Table 1's datasets: budget.py and the command read them here)
 from ..lib import process
 from ..metrics import mean_std
@@ -49,6 +49,48 @@ def add_row(name: str, **fields) -> None:
 
 add_row("O-WCPG", algo="o-wcpg")   # issue 7: tinyoraac/owcpg.py
 add_row("BEAR", algo="bear")       # issue 7: tinyoraac/bear.py
+
+
+@dataclass
+class SweepConfig:
+    """The sweep of ``python -m tinyoraac.table`` (its options are these fields; ``run`` runs it)."""
+    datasets: tuple = tuple(MAIN_DATASETS)  # dataset names: Table 1's six, or NAME-paper for the paper's penalties
+    rows: tuple = tuple(ROWS)               # rows of the table (names of ROWS)
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # training seeds of every (dataset, row)
+    distortions: tuple = ()                 # an extra O-RAAC row per distortion spec (cvar:0.3, my_risk.py:fn)
+    lambdas: tuple[float, ...] = ()         # λ values of the ablation sweep (none: each dataset's default λ)
+    steps: int | None = None                # gradient steps per run (None: the preset's)
+    preset: str = "cpu"                     # network sizes and budget: "cpu" (minutes) or "paper" (hours)
+    eval_every: int | None = None           # steps between evaluations (None: steps / 20)
+    eval_episodes: int = 20                 # episodes per training-time evaluation (paper: 20)
+    final_episodes: int = 100               # episodes of the final evaluation (paper: 100)
+    data_size: int = data.DEFAULT_SIZE  # transitions of each dataset
+    data_seed: int = 0                      # seed the datasets were made with
+    agent: dict = field(default_factory=dict)  # agent settings for every run (--set; the runs get their own folders)
+    workers: int = 2                        # local worker processes (one BLAS thread each)
+    checkpoint_every: int = 1000            # steps between a run's checkpoints, from which a stopped run continues
+    population: bool = True                 # train the seeds of a (dataset, row) as one population (same numbers)
+    out: str = "runs/table"                 # where the runs, table.md and table.json go
+
+    def jobs(self) -> list:
+        """``(row, OfflineConfig, folder)`` of every run; checks every name and setting (nothing runs)."""
+        rows = list(dict.fromkeys(tuple(self.rows) + tuple(distortion_rows(self.distortions))))
+        if len(set(self.seeds)) != len(self.seeds) or any(s < 0 for s in self.seeds):
+            raise TinyOraacError(f"seeds are numbers ≥ 0, each once; got {list(self.seeds)}")
+        return make_jobs(self.datasets, rows, self.seeds, Path(self.out), lambdas=self.lambdas or (None,),
+                         steps=self.steps, preset=self.preset, eval_every=self.eval_every,
+                         eval_episodes=self.eval_episodes, final_episodes=self.final_episodes,
+                         data_size=self.data_size, data_seed=self.data_seed, agent=self.agent)
+
+
+def run(cfg: SweepConfig, executor: cf.Executor | None = None, log=print) -> dict:
+    """Make the datasets, run the jobs not yet done, return the table (``collect``) of every finished one."""
+    jobs = cfg.jobs()
+    for name in dict.fromkeys(c.dataset for _, c, _ in jobs):  # once, here, rather than in every worker at once
+        data.load(name, size=cfg.data_size, seed=cfg.data_seed)
+    sweep(jobs, cfg.workers, executor=executor, log=log, checkpoint_every=cfg.checkpoint_every,
+          population=cfg.population)
+    return collect(jobs)
 
 
 def distortion_rows(specs) -> list:
@@ -90,21 +132,6 @@ def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
         return json.loads((folder / "results.json").read_text())["config"] == json.loads(json.dumps(cfg.resolved()))
     except (OSError, ValueError, KeyError):
         return False
-
-
-def _start_worker(parent: int) -> None:
-    """Worker initializer: glibc keeps freed memory (``lib.process``), and the worker exits when the sweep's
-    process is gone (killed or closed), instead of running on."""
-    import threading
-    import time
-
-    process.keep_freed_memory()
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-    threading.Thread(target=watch, daemon=True).start()
 
 
 def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
@@ -151,13 +178,15 @@ def populations(todo: list, workers: int = 1) -> list:
 
 
 def make_jobs(datasets, rows, seeds, out, lambdas=(None,), **overrides) -> list:
+    """``(row, OfflineConfig, folder)`` per dataset × row × λ × seed; ``seeds`` a list (or a count: 0..N-1)."""
+    seeds = range(seeds) if isinstance(seeds, int) else seeds
     jobs = []
     for name in datasets:
         for row in rows:
             if row not in ROWS:
                 raise TinyOraacError(f"unknown row {row!r}; choose from {list(ROWS)}")
             for lam in lambdas if ROWS[row]["algo"] not in ("behavior", "vae", "bear") else (None,):  # no λ there
-                for seed in range(seeds):
+                for seed in seeds:
                     cfg = offline.OfflineConfig(dataset=name, seed=seed, lam=lam, **{**ROWS[row], **overrides})
                     jobs.append((row, cfg, job_dir(out, cfg, row)))
     return jobs
@@ -184,7 +213,7 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
         process.one_blas_thread(force=True)  # inherited by the spawned workers before they import NumPy
         own = executor is None
         ex = executor or cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                                initializer=_start_worker, initargs=(os.getpid(),))
+                                                initializer=process.start_worker, initargs=(os.getpid(),))
         try:
             futures = [ex.submit(_run_unit, job) for job in todo]
             for i, f in enumerate(cf.as_completed(futures)):

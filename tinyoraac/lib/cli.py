@@ -19,6 +19,7 @@ cache folder (``$TINYORAAC_CACHE``; datasets in ``DIR/datasets``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import inspect
 import io
@@ -26,6 +27,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import tokenize
 import typing
 from pathlib import Path
@@ -35,6 +37,13 @@ from ..utils import DivergenceError, TinyOraacError
 
 class UsageError(TinyOraacError):
     """A wrong invocation: an unknown name, a value outside its domain, an output that cannot be written."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors are one line, ``prog: error: ... (see prog --help)``, exit 2."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -105,8 +114,13 @@ def convert(text: str, kind, optional: bool = False, element=None):
     return text
 
 
-def _element(default):
-    """The element type of a tuple field, from its default (ints for ``(64, 64)``)."""
+def _element(default, cls=None, name: str = ""):
+    """The element type of a tuple field: its annotation's (``tuple[float, ...]``), else its default's (ints for
+    ``(64, 64)``), else str."""
+    if cls is not None:
+        args = [a for a in typing.get_args(typing.get_type_hints(cls)[name]) if a is not Ellipsis]
+        if args and isinstance(args[0], type):
+            return args[0]
     return type(default[0]) if isinstance(default, tuple) and default else str
 
 
@@ -121,14 +135,15 @@ def add_fields(parser: argparse.ArgumentParser, cls, names=None, flags: dict | N
         kind, optional = field_type(cls, name)
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         text = (help or {}).get(name) or notes.get(name) or name.replace("_", " ")
-        text = text.replace("%", "%%") + (f" (default: {_show(default)})" if default not in (None, "", ()) else "")
+        text = text.replace("(None: ", "(default: ").replace("%", "%%") + (f" (default: {_show(default)})" if default not in (None, "", ()) else "")
         flag = (flags or {}).get(name, "--" + name.replace("_", "-"))
         bound = 1 if name in positive else 0 if name in nonnegative else None
         kw = dict(dest=name, default=None, help=text)
         if kind is bool:
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
         elif kind is tuple:
-            parser.add_argument(flag, nargs="+", type=_typed(_element(default), bound), metavar=name.upper(), **kw)
+            parser.add_argument(flag, nargs="+", type=_typed(_element(default, cls, name), bound), metavar=name.upper(),
+                                **kw)
         else:
             parser.add_argument(flag, type=_typed(kind, bound, optional), metavar=_metavar(kind, name), **kw)
 
@@ -182,7 +197,7 @@ def settings(items, cls, exclude=(), what: str | None = None) -> dict:
         kind, optional = field_type(c, key)
         default = f.default if f.default is not dataclasses.MISSING else None
         try:
-            out[key] = convert(text, kind, optional, element=_element(default))
+            out[key] = convert(text, kind, optional, element=_element(default, c, key))
         except (ValueError, json.JSONDecodeError) as e:
             raise UsageError(f"--set {key}={text}: {key} takes {e if str(e) else kind.__name__} "
                              f"(its default is {_show(default) if default is not None else 'None'})") from None
@@ -193,28 +208,39 @@ def settings(items, cls, exclude=(), what: str | None = None) -> dict:
 # Outputs, resumption, the cache
 # ---------------------------------------------------------------------------------------------------------------
 def check_out(path, flag: str = "--out") -> Path:
-    """``path`` as an output folder that exists or can be made, and can be written: else a :class:`UsageError`
-    naming it. Nothing is created."""
+    """``path`` as an output folder that can be written, tried by writing: else a :class:`UsageError` naming it.
+    The folder is made if missing (as the command would make it), and a probe file is written and removed."""
     path = Path(path).expanduser()
     if path.exists() and not path.is_dir():
         raise UsageError(f"{flag} {path}: that is a file; {flag} names a folder to write into")
-    probe = path
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise UsageError(f"{flag} {path}: {probe} is a file, so the folder cannot be made; choose another {flag}")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag} {path}: {probe} is not writable; choose another {flag}")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as e:
+        raise UsageError(f"{flag} {path}: cannot write there ({e.strerror or e}); choose another {flag}") from None
     return path
 
 
 def check_file_out(path, flag: str = "--out") -> Path:
-    """``path`` as an output file whose folder can be written (``check_out`` of the folder); not a folder."""
+    """``path`` as an output file, not a folder, whose folder can be written (``check_out`` of the folder)."""
     path = Path(path).expanduser()
     if path.is_dir():
         raise UsageError(f"{flag} {path}: that is a folder; {flag} names the file to write")
     check_out(path.parent if str(path.parent) else Path("."), flag)
     return path
+
+
+@contextlib.contextmanager
+def usage():
+    """Within the block, a ``TinyOraacError`` is a wrong invocation: it leaves as a :class:`UsageError` (exit 2).
+    For setting a command's work up from its arguments (configs check themselves when they are made)."""
+    try:
+        yield
+    except UsageError:
+        raise
+    except TinyOraacError as e:
+        raise UsageError(str(e)) from e
 
 
 def nothing_to_resume(out, what: str = "run") -> UsageError:
@@ -244,6 +270,11 @@ def command(body, argv=None, prog: str = "tinyoraac") -> int:
     one line ``prog: error: ...`` on stderr each time. argparse's own usage errors exit 2 as always."""
     try:
         status = body(argv)
+    except SystemExit as e:  # argparse's --help (0) and usage errors (2): returned, so main(argv) always returns
+        if isinstance(e.code, str):
+            print(e.code, file=sys.stderr)
+            return 1
+        return int(e.code or 0)
     except UsageError as e:
         return _fail(prog, e, 2)
     except (TinyOraacError, DivergenceError) as e:
@@ -260,5 +291,5 @@ def _fail(prog: str, e: BaseException, status: int) -> int:
     return status
 
 
-__all__ = ["UsageError", "comments", "field_type", "convert", "add_fields", "given", "settings", "check_out",
-           "check_file_out", "nothing_to_resume", "use_cache", "add_cache", "command"]
+__all__ = ["UsageError", "Parser", "comments", "field_type", "convert", "add_fields", "given", "settings", "check_out",
+           "check_file_out", "usage", "nothing_to_resume", "use_cache", "add_cache", "command"]

@@ -45,3 +45,18 @@ def start() -> None:
     """What every command does first: one BLAS thread (unless the user chose another count), malloc tuned."""
     one_blas_thread()
     keep_freed_memory()
+
+
+def start_worker(parent: int) -> None:
+    """Initializer of a pool's worker process: glibc keeps freed memory, and the worker exits when the process that
+    started it (pid ``parent``) is gone (killed or closed), instead of running on."""
+    import threading
+    import time
+
+    keep_freed_memory()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True).start()
