@@ -148,5 +148,5 @@ def test_shipped_gaits_of_the_main_datasets(name):
 
 
 def test_cli_show(capsys):
-    behavior_ship.main(["show", "hopper-expert"])
+    assert behavior_ship.main(["show", "hopper-expert"]) == 0
     assert '"return_mean"' in capsys.readouterr().out

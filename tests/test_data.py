@@ -239,12 +239,11 @@ def test_load_minari_schema(hopper, tmp_path):
 
 
 def test_cli_list_and_errors(capsys):
-    data.main(["list"])
+    assert data.main(["list"]) == 0
     out = capsys.readouterr().out
     assert all(n in out for n in DATASETS)
-    with pytest.raises(SystemExit) as e:                 # one line, exit 1, no traceback
-        data.main(["info", "hopper-random"])
-    assert e.value.code == 1 and capsys.readouterr().err.startswith("error: unknown dataset 'hopper-random'")
+    assert data.main(["info", "hopper-random"]) == 2      # one line, a usage error, no traceback
+    assert capsys.readouterr().err.startswith("python -m tinyoraac.data: error: unknown dataset 'hopper-random'")
 
 
 def test_changed_reward_parameters_regenerate(hopper, capsys, monkeypatch):
@@ -282,9 +281,11 @@ def test_calibrate_threshold_rule():
     assert calibrate_threshold(tilted) == (0.1, "paper")
 
 
-def test_cli_make_writes_the_file(tmp_path, capsys):
-    data.main(["make", "halfcheetah-expert", "--size", "1000", "--cache", str(tmp_path), "--workers", "1"])
+def test_cli_make_writes_the_file(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("TINYORAAC_CACHE", str(tmp_path / "elsewhere"))   # --cache wins, and is undone after
+    assert data.main(["make", "halfcheetah-expert", "--data-size", "1000", "--cache", str(tmp_path),
+                      "--workers", "1"]) == 0
     assert "1000 transitions" in capsys.readouterr().out
-    ds = data.read(tmp_path / "halfcheetah-expert-n1000-s0.npz")
+    ds = data.read(tmp_path / "datasets" / "halfcheetah-expert-n1000-s0.npz")   # as TINYORAAC_CACHE=tmp_path
     assert ds["metadata"]["risk"]["threshold"] == data.dataset_spec("halfcheetah-expert").risk.threshold
     assert np.all(~ds["terminals"]) and ds["timeouts"].sum() == 5  # 200-step episodes, never falling

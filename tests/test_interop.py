@@ -144,14 +144,13 @@ def test_minari_export_round_trips_and_recovers_the_stochastic_env(ds, tmp_path)
 def test_export_command(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("TINYORAAC_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "h.hdf5"
-    cli.main(["export", "halfcheetah-expert", "--size", "400", "--workers", "1", "--out", str(out)])
+    assert cli.main(["export", "halfcheetah-expert", "--data-size", "400", "--workers", "1", "--out", str(out)]) == 0
     assert "d4rl ->" in capsys.readouterr().out
     back = data.load_hdf5(out)
     assert back["metadata"]["name"] == "halfcheetah-expert" and len(back["rewards"]) == 400
-    with pytest.raises(SystemExit) as e:
-        cli.main(["export", "halfcheetah-expret", "--out", str(tmp_path / "y.hdf5")])
-    assert e.value.code == 1 and "unknown dataset 'halfcheetah-expret'" in capsys.readouterr().err
+    assert cli.main(["export", "halfcheetah-expret", "--out", str(tmp_path / "y.hdf5")]) == 2
+    assert "unknown dataset 'halfcheetah-expret'" in capsys.readouterr().err
     assert not (tmp_path / "y.hdf5").exists()
-    with pytest.raises(SystemExit) as e:
-        cli.main(["export", "halfcheetah-expert", "--size", "400", "--workers", "1", "--out", str(tmp_path)])
-    assert e.value.code == 1 and "is a folder" in capsys.readouterr().err
+    assert cli.main(["export", "halfcheetah-expert", "--data-size", "400", "--workers", "1", "--out",
+                     str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err

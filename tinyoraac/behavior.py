@@ -5,9 +5,12 @@ and this command line); ``from tinyoraac import behavior`` gives the training na
 
     python -m tinyoraac.behavior train hopper --seed 0            # hopper-medium.npz, hopper-expert.npz
     python -m tinyoraac.behavior show hopper-knob                 # the metadata of a shipped policy
+
+The run is saved every 10 iterations in ``OUT/checkpoints/NAME-sSEED``; after Ctrl-C the same command with
+``--resume`` continues it.
 """
 from .data.ars import *  # noqa: F401,F403  (ARSConfig, PRESETS, train, evaluate, LinearPolicy, ...)
 from .data.ship import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,4 +1,4 @@
 """``python -m tinyoraac.data``: the command line of the datasets (cli.py)."""
 from .cli import main
 
-main()
+raise SystemExit(main())

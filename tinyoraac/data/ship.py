@@ -6,12 +6,13 @@
 
 Each saved policy records the command that made it, its return on the plain task (no penalty, no noise) over
 ``final_episodes`` fresh episodes, and the run's history (``ENV-history.json`` or ``NAME-history.json``).
+The run is saved every 10 iterations in ``OUT/checkpoints/NAME-sSEED`` (NAME the gait, else the env); after
+Ctrl-C the same command with ``--resume`` continues it, and ends exactly as an uninterrupted run.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -20,7 +21,9 @@ import numpy as np
 
 from .ars import ENV_IDS, HORIZONS, PRESETS, ARSConfig, evaluate, make_pool, train
 from .policies import POLICY_DIR, load_policy, make_policy
-from ..utils import TinyOraacError, TrainingInterrupted, as_generator, write_json
+from ..lib import cli
+from ..training import checkpoint
+from ..utils import TrainingInterrupted, as_generator, write_json
 
 
 def pick_snapshots(snapshots, medium_fraction: float = 0.4) -> tuple[int, int]:
@@ -68,37 +71,102 @@ def train_and_ship(cfg: ARSConfig, out_dir=POLICY_DIR, final_episodes: int = 20,
     return out
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m tinyoraac.behavior", description=__doc__.split("\n")[0])
-    sub = p.add_subparsers(dest="cmd", required=True)
-    t = sub.add_parser("train", help="train ARS and save ENV-medium.npz and ENV-expert.npz")
-    t.add_argument("env", choices=sorted(ENV_IDS))
-    for f, v in asdict(ARSConfig()).items():
-        if f != "env":
-            t.add_argument(f"--{f.replace('_', '-')}", type=type(v), default=None)
-    t.add_argument("--out", default=str(POLICY_DIR), help="folder for the policy .npz files")
-    t.add_argument("--checkpoint", default=None, metavar="DIR", help="save the run every 10 iterations in DIR")
-    t.add_argument("--resume", action="store_true", help="continue the run saved in --checkpoint DIR")
+PROG = "python -m tinyoraac.behavior"
+FIELDS = [f for f in asdict(ARSConfig()) if f != "env"]     # the options of train, from ARSConfig
+POSITIVE = ("iterations", "n_directions", "top", "eval_every", "eval_episodes", "workers")
+NONNEGATIVE = ("seed", "hidden", "flip_limit", "speed_cap", "action_noise", "speed_lo", "speed_hi", "speed_switch")
+HELP = {"speed_lo": "the lowest target speed v* of a speed-knob policy (with --speed-hi > 0)",   # their comment
+        "speed_hi": "> 0: the policy takes a target speed v* in [speed_lo, speed_hi] as an extra input and is "
+                    "rewarded for tracking it (a speed knob; see ars.rollout)"}           # spans two lines
+
+def parser() -> argparse.ArgumentParser:
+    p = cli.Parser(prog=PROG, description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,show}", help="what to do")
+    t = sub.add_parser("train", help="train ARS and save ENV-medium.npz and ENV-expert.npz (or --gait NAME.npz)",
+                       description="Train ARS (options: ARSConfig, defaults: the env's PRESETS) and save the "
+                                   "picked snapshots in --out; the run is saved every 10 iterations in "
+                                   "OUT/checkpoints/NAME-sSEED and --resume continues it.")
+    t.add_argument("env", choices=sorted(ENV_IDS), help="the environment")
+    cli.add_fields(t, ARSConfig, names=FIELDS, positive=POSITIVE, nonnegative=NONNEGATIVE)
+    _preset_defaults(t)
+    t.add_argument("--out", default=str(POLICY_DIR), metavar="DIR",
+                   help="folder for the policy .npz files; the run's checkpoints go in OUT/checkpoints/ "
+                        "(default: the package's policies folder)")
+    t.add_argument("--resume", action="store_true",
+                   help="continue the interrupted run of the same command, saved in OUT/checkpoints/")
     t.add_argument("--gait", default=None, metavar="NAME", help="save only the best snapshot, as NAME.npz")
     s = sub.add_parser("show", help="print the metadata of a shipped policy")
-    s.add_argument("name", help="e.g. hopper-expert")
-    a = p.parse_args(argv)
+    s.add_argument("name", help="a shipped policy (e.g. hopper-expert) or a policy .npz file")
+    return p
+
+
+def _preset_defaults(train: argparse.ArgumentParser) -> None:
+    """Each ARSConfig option's help with the default it really has: the env's preset (``PRESETS``), which
+    differs between the envs for some fields (``add_fields`` shows ARSConfig's own default)."""
+    notes = {**cli.comments(ARSConfig), **HELP}
+    for action in train._actions:
+        if action.dest in FIELDS:
+            values = {env: getattr(PRESETS[env], action.dest) for env in sorted(PRESETS)}
+            shown = (f"{next(iter(values.values()))}" if len(set(values.values())) == 1
+                     else ", ".join(f"{env} {v}" for env, v in values.items()))
+            action.help = f"{notes[action.dest]} (default: {shown})".replace("%", "%%")
+
+
+def checkpoint_folder(out, cfg: ARSConfig, gait: str | None = None) -> Path:
+    """Where ``train`` saves its run: ``OUT/checkpoints/NAME-sSEED`` (NAME the gait, else the env)."""
+    return Path(out) / "checkpoints" / f"{gait or cfg.env}-s{cfg.seed}"
+
+
+def main(argv=None) -> int:
+    """``python -m tinyoraac.behavior``: the exit status (2 a wrong invocation, 1 a failure during the work)."""
+    return cli.command(_main, argv, prog=PROG)
+
+
+def _main(argv) -> int:
+    """Parse and check the whole invocation (a :class:`cli.UsageError` for a wrong one), then do the work."""
+    a = parser().parse_args(argv)
     if a.cmd == "show":
-        print(json.dumps(load_policy(a.name).metadata, indent=2))
-        return
-    overrides = {f: getattr(a, f) for f in asdict(ARSConfig()) if f != "env" and getattr(a, f) is not None}
+        print(json.dumps(load_policy(_shipped(a.name)).metadata, indent=2))
+        return 0
+    cfg = replace(PRESETS[a.env], **cli.given(a, ARSConfig, FIELDS))
+    _check(cfg)
+    if a.gait is not None and (not a.gait.strip() or "/" in a.gait):
+        raise cli.UsageError(f"--gait {a.gait!r}: give a policy name such as {cfg.env}-cap1 (no folder)")
+    out = cli.check_out(a.out)
+    folder = checkpoint_folder(out, cfg, a.gait)
+    if a.resume and not checkpoint.exists(folder):
+        raise cli.nothing_to_resume(folder, "ARS run")
     try:
-        res = train_and_ship(replace(PRESETS[a.env], **overrides), out_dir=a.out, checkpoint_dir=a.checkpoint,
-                             resume=a.resume, gait=a.gait)
+        res = train_and_ship(cfg, out_dir=out, checkpoint_dir=folder, resume=a.resume, gait=a.gait)
     except TrainingInterrupted as e:
-        print(f"\n{e} (add --resume to the same command)", file=sys.stderr)
-        raise SystemExit(130)
-    except TinyOraacError as e:
-        raise SystemExit(f"error: {e}")
+        raise KeyboardInterrupt(f"interrupted at iteration {e.step}: saved to {folder}; "
+                                f"add --resume to the same command to continue") from None
     for name in [k for k in res if k not in ("history", "seconds")]:
         m = res[name]
         print(f"{name}: return {m['return_mean']:.1f} ± {m['return_std']:.1f} "
               f"(iteration {m['iteration']}, {m['env_steps']} steps)")
     print(f"{res['seconds']:.0f} s")
+    return 0
 
 
+def _shipped(name: str) -> str:
+    """``name`` if it is a shipped policy or a policy file; else a UsageError listing the shipped names."""
+    path = Path(name) if name.endswith(".npz") else POLICY_DIR / f"{name}.npz"
+    if not path.is_file():
+        shipped = sorted(p.stem for p in POLICY_DIR.glob("*.npz"))
+        raise cli.UsageError(f"no behaviour policy {name!r}; shipped: {', '.join(shipped)} (or a policy .npz file)")
+    return name
+
+
+def _check(cfg: ARSConfig) -> None:
+    """The settings ``ars.train`` needs, checked before a process starts (counts and signs: by the parser)."""
+    if cfg.top > cfg.n_directions:
+        raise cli.UsageError(f"--top {cfg.top}: the best directions kept must be at most --n-directions "
+                             f"{cfg.n_directions}")
+    for flag, value in (("--step-size", cfg.step_size), ("--noise", cfg.noise)):
+        if not value > 0:
+            raise cli.UsageError(f"{flag} {value:g}: it must be positive")
+    if cfg.speed_switch > 1:
+        raise cli.UsageError(f"--speed-switch {cfg.speed_switch:g}: a probability, in [0, 1]")
+    if cfg.speed_hi > 0 and cfg.speed_lo > cfg.speed_hi:
+        raise cli.UsageError(f"--speed-lo {cfg.speed_lo:g} is above --speed-hi {cfg.speed_hi:g}")
