@@ -49,12 +49,22 @@ def test_study_summarises_seeds_by_hand(tmp_path):
 
 def test_cli_writes_the_table_and_a_missing_folder_is_a_clear_error(tmp_path, capsys):
     fake_run(tmp_path / "walker2d-medium" / "O-RAAC_0.1" / "seed0", 0, [1.0, 2.0], selected_cvar=2.0)
-    budget_cli.main(["--out", str(tmp_path), "--budgets", "100", "200"])
+    assert budget_cli.main(["--sweep", str(tmp_path), "--budgets", "100", "200"]) == 0
     assert "walker2d-medium" in (tmp_path / "budget.md").read_text()
     assert json.loads((tmp_path / "budget.json").read_text())["budgets"] == [100, 200]
-    with pytest.raises(SystemExit) as e:
-        budget_cli.main(["--out", str(tmp_path / "nothing")])
-    assert e.value.code == 2 and "run `python -m tinyoraac.table" in capsys.readouterr().err
+    assert budget_cli.main(["--sweep", str(tmp_path / "nothing")]) == 2
+    assert "run `python -m tinyoraac.table" in capsys.readouterr().err
+
+
+def test_cli_reads_the_sweep_and_writes_into_out_for_the_seeds_given(tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    for seed, cvars in ((0, [1.0, 2.0]), (3, [5.0, 4.0])):
+        fake_run(sweep / "walker2d-medium" / "O-RAAC_0.1" / f"seed{seed}", seed, cvars, selected_cvar=cvars[1])
+    out = tmp_path / "study"
+    assert budget_cli.main(["--sweep", str(sweep), "--out", str(out), "--seeds", "3", "--budgets", "100"]) == 0
+    assert not (sweep / "budget.md").exists() and (out / "budget.md").exists()
+    cell = json.loads((out / "budget.json").read_text())["datasets"]["walker2d-medium"]["O-RAAC_0.1"]
+    assert cell["n"] == 1 and cell["budgets"]["100"]["selected"]["cvar_0.1"]["mean"] == 5.0   # seed 3 only
 
 
 def test_the_premise_a_runs_first_steps_do_not_depend_on_its_budget(tmp_path):

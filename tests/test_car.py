@@ -157,8 +157,7 @@ def test_cli_trace_records_the_policy_during_training(tmp_path):
 
 
 def test_cli_rejects_unknown_algorithm_with_the_valid_ones(capsys):
-    with pytest.raises(SystemExit):
-        car_cli.main(["--algos", "ddpg", "--quick"])
+    assert car_cli.main(["--algos", "ddpg", "--quick"]) == 2
     err = capsys.readouterr().err
     assert "ddpg" in err and "raac" in err and "wcpg" in err
 
@@ -172,12 +171,11 @@ def test_cli_set_overrides_reach_every_run(tmp_path):
 
 
 @pytest.mark.parametrize("item, words", [("bogus=1", ["bogus", "noise", "mu"]),
-                                         ("noise=fast", ["noise", "float"]),
-                                         ("actor_zero_init=3", ["actor_zero_init", "bool"]),
+                                         ("noise=fast", ["noise", "a number"]),
+                                         ("actor_zero_init=3", ["actor_zero_init", "true or false"]),
                                          ("mu", ["KEY=VALUE"])])
 def test_cli_set_rejects_bad_overrides_by_name(item, words, capsys):
-    with pytest.raises(SystemExit):
-        car_cli.main(["--quick", "--set", item])
+    assert car_cli.main(["--quick", "--set", item]) == 2
     err = capsys.readouterr().err
     assert all(w in err for w in words), err
 

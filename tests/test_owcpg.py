@@ -134,12 +134,31 @@ def test_short_offline_run_beats_a_uniform_random_policy(tmp_path, capsys):
 
 def test_cli_names_a_folder_that_is_not_an_owcpg_run(tmp_path, capsys):
     (tmp_path / "run.json").write_text(json.dumps({"algo": "oraac", "dataset": "hopper-medium"}))
-    with pytest.raises(SystemExit):
-        owcpg_cli.main([str(tmp_path)])
+    assert owcpg_cli.main([str(tmp_path)]) == 2
     assert "not a finished O-WCPG run" in capsys.readouterr().err
 
 
-def test_cli_out_names_one_png_so_it_takes_one_run(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        owcpg_cli.main([str(tmp_path), str(tmp_path), "--out", str(tmp_path / "x.png")])
-    assert "give one RUN_DIR" in capsys.readouterr().err
+def fake_owcpg_run(folder, seed):
+    folder.mkdir(parents=True)
+    (folder / "run.json").write_text(json.dumps({"algo": "o-wcpg", "dataset": "hopper-medium", "seed": seed}))
+    (folder / "selected.npz").write_bytes(b"")
+
+
+def test_cli_out_is_a_folder_one_per_run_below_it(tmp_path, monkeypatch, capsys):
+    """--out DIR: one run writes into DIR, several into DIR/<the run's path below their common folder>."""
+    stats = {"mean": 1.0, "std": 1.0, "cvar_0.1": 0.0, "skewness": 0.0}
+    d = {"gaussian": stats, "empirical": stats, "matched": {"cvar_0.1": 0.0}, "ks": 0.1, "episodes": 2,
+         "gamma": 0.9, "grid": None}
+    monkeypatch.setattr(owcpg_cli, "load_run", lambda run, which: None)
+    monkeypatch.setattr(owcpg_cli, "return_distribution", lambda *a, **k: d)
+    monkeypatch.setattr(owcpg_cli.plots_offline, "gaussian_vs_empirical", lambda d, title, path: path.write_text(""))
+    runs = [tmp_path / "table" / "hopper-medium" / "O-WCPG" / f"seed{s}" for s in (0, 1)]
+    for s, run in enumerate(runs):
+        fake_owcpg_run(run, s)
+    assert owcpg_cli.main([str(runs[0]), "--out", str(tmp_path / "one")]) == 0
+    assert (tmp_path / "one" / "return_distribution.json").exists()
+    assert owcpg_cli.main([str(r) for r in runs] + ["--out", str(tmp_path / "all")]) == 0
+    for s in (0, 1):
+        assert (tmp_path / "all" / f"seed{s}" / "return_distribution.png").exists()
+    assert owcpg_cli.main([str(runs[1])]) == 0                          # default: into the run's folder
+    assert (runs[1] / "return_distribution.json").exists()

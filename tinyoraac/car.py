@@ -9,6 +9,10 @@ is its command line, the entry point that sets the process-wide settings first.
     python -m tinyoraac.car --algos raac --distortion wang:-0.75 --seeds 0 1
     python -m tinyoraac.car --distortion my_risk.py:my_beta      # your distortion, for RAAC
     python -m tinyoraac.car --algos raac d4pg --trace-every 1000  # how the policies change while training
+    python -m tinyoraac.car --resume --out runs/car                # continue the runs an interrupted call saved
+
+Every wrong invocation (an unknown name, a count below 1, a negative or repeated seed, a --set value of the
+wrong type, an --out that is a file or not writable, --resume with nothing saved) is refused before training.
 """
 from __future__ import annotations
 
@@ -18,66 +22,73 @@ if __name__ == "__main__":
     process.start()  # one BLAS thread, glibc keeps freed memory: before NumPy is imported
 
 import argparse  # noqa: E402
-import dataclasses  # noqa: E402
 import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 from .experiments.car import *  # noqa: E402,F401,F403  (the experiment's names, for ``from tinyoraac import car``)
-from .experiments.car import CarConfig, format_table, run, save  # noqa: E402
+from .experiments.car import CarConfig, checkpoint_dir, format_table, jobs_of, run, save  # noqa: E402
+from .lib import cli  # noqa: E402
+from .training import checkpoint  # noqa: E402
 from .training.online import ALGOS, OnlineConfig  # noqa: E402
-from .utils import TinyOraacError, parse_settings  # noqa: E402
+
+PROG = "python -m tinyoraac.car"
+FIELDS = ["algos", "seeds", "distortion", "env_steps", "warmup", "eval_episodes", "workers", "population",
+          "checkpoint_every", "trace_every", "out"]
+OWN = {"algo", "seed", "env_steps", "warmup", "distortion"}   # OnlineConfig fields that have options of their own
 
 
-def main(argv=None) -> int:
-    d = CarConfig()
-    p = argparse.ArgumentParser(prog="python -m tinyoraac.car", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algos", nargs="+", default=list(d.algos), help=f"any of {sorted(ALGOS)}")
-    p.add_argument("--seeds", nargs="+", type=int, default=list(d.seeds), help="training seeds")
-    p.add_argument("--distortion", default=d.distortion.spec,
-                   help="RAAC's distortion: cvar:0.1, wang:-0.75, neutral, file.py:fn, module:fn")
-    p.add_argument("--steps", type=int, default=d.env_steps, help="environment steps per run")
-    p.add_argument("--warmup", type=int, default=d.warmup, help="warm-up steps per run")
-    p.add_argument("--episodes", type=int, default=d.eval_episodes, help="evaluation episodes per policy")
-    p.add_argument("--workers", type=int, default=d.workers, help="parallel processes (1: in this process)")
-    p.add_argument("--population", type=int, default=d.population, metavar="N",
-                   help="train up to N seeds of an algorithm as one population, one update for all (same numbers, "
-                        "faster; 0: all seeds, 1: one run at a time)")
-    p.add_argument("--out", default=d.out, help="output folder")
-    p.add_argument("--resume", action="store_true", help="continue the runs saved in OUT/checkpoints")
+def parser() -> argparse.ArgumentParser:
+    """The command's options, made from CarConfig's fields (help: the fields' comments)."""
+    p = cli.Parser(prog=PROG, description=__doc__.split("\n\n")[0],
+                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    cli.add_fields(p, CarConfig, names=FIELDS, flags={"env_steps": "--steps", "eval_episodes": "--episodes"},
+                   help={"algos": f"algorithms to run, any of {' '.join(sorted(ALGOS))}",
+                         "distortion": "RAAC's distortion: cvar:0.1, wang:-0.75, neutral, file.py:fn, module:fn"},
+                   positive=("env_steps", "eval_episodes", "workers"),
+                   nonnegative=("seeds", "warmup", "population", "checkpoint_every", "trace_every"))
+    p.add_argument("--resume", action="store_true",
+                   help="continue the runs saved in OUT/checkpoints (same settings); an error if there are none")
+    q = CarConfig.QUICK
     p.add_argument("--quick", action="store_true",
-                   help="a tiny budget (1 seed, 400 steps, 20 episodes): checks the pipeline in seconds")
-    p.add_argument("--trace-every", type=int, default=0, metavar="N",
-                   help="every N environment steps record the policy a(x=1, v) and its greedy episode "
-                        "(results.json 'traces', policy_trace.png)")
+                   help=f"a tiny budget ({len(q['seeds'])} seed, {q['env_steps']} steps, {q['eval_episodes']} "
+                        f"episodes): checks the pipeline in seconds; options you give win over it")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field of OnlineConfig for every run, e.g. --set mu=0.05 (repeatable)")
-    args = p.parse_args(argv)
-    fields = {f.name for f in dataclasses.fields(OnlineConfig)} - {"algo", "seed", "env_steps", "warmup",
-                                                                           "distortion"}
-    try:
-        overrides = parse_settings(args.set, f"one of {sorted(fields)}")
-    except TinyOraacError as e:
-        p.error(str(e))
-    for key, value in overrides.items():
-        if key not in fields:
-            p.error(f"--set {key}=...: {key} is not one of {sorted(fields)} "
-                    f"(algorithm, seeds, steps, warm-up and distortion have their own options)")
-        default = getattr(OnlineConfig, key)
-        kinds = {bool: (bool,), int: (int,), float: (int, float), str: (str,), tuple: (list,)}.get(
-            type(default), (int, float))            # a None default (learning_starts, warmup_low...) is a number
-        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
-            p.error(f"--set {key}={value!r}: {key} takes a {kinds[-1].__name__}, like its default {default!r}")
-    kw = dict(algos=tuple(a.lower() for a in args.algos), seeds=tuple(args.seeds), distortion=args.distortion,
-              env_steps=args.steps, warmup=args.warmup, eval_episodes=args.episodes, workers=args.workers,
-              population=args.population,
-              out=args.out, resume=args.resume, online=overrides, trace_every=args.trace_every)
+    return p
+
+
+def setup(args: argparse.Namespace) -> CarConfig:
+    """The CarConfig of the parsed options: --quick's budget, then what the user typed; checked, and its --out
+    checked writable. A cli.UsageError for anything wrong, before any work."""
+    kw = cli.given(args, CarConfig, FIELDS)
     if args.quick:
-        kw.update({k: v for k, v in CarConfig.QUICK.items() if k != "seeds" or args.seeds == list(d.seeds)})
-    try:
-        cfg = CarConfig(**kw)
+        quick = dict(CarConfig.QUICK)
+        if "env_steps" in kw:   # quick's warm-up is half its steps: keep that ratio for the steps given
+            quick["warmup"] = min(quick["warmup"], kw["env_steps"] // 2)
+        kw = {**quick, **kw}
+    kw["algos"] = tuple(a.lower() for a in kw.get("algos", CarConfig.algos))
+    online = cli.settings(args.set, OnlineConfig, exclude=OWN,
+                          what="a field of OnlineConfig (algorithm, seeds, steps, warm-up and distortion have "
+                               "options of their own)")
+    with cli.usage():
+        cfg = CarConfig(**kw, online=online, resume=args.resume)
         cfg.check()
-    except (TinyOraacError, TypeError) as e:
-        p.error(str(e))
+    if cfg.resume and not saved_runs(cfg):
+        raise cli.nothing_to_resume(cfg.out, "checkpoint of these algorithms and seeds")
+    cli.check_out(cfg.out)   # made now if missing, and tried by writing: not after training
+    return cfg
+
+
+def saved_runs(cfg: CarConfig) -> list[Path]:
+    """The runs of ``cfg`` with a checkpoint in ``OUT/checkpoints`` (what ``--resume`` continues)."""
+    if not cfg.checkpoint_every:
+        return []
+    dirs = [checkpoint_dir(cfg, a, s) for a, seeds in jobs_of(cfg) for s in seeds]
+    return [d for d in dirs if checkpoint.exists(d)]
+
+
+def _main(argv) -> int:
+    cfg = setup(parser().parse_args(argv))
     print(f"car: {len(cfg.algos)} algorithms × {len(cfg.seeds)} seeds, {cfg.env_steps} steps each, "
           f"{cfg.eval_episodes} evaluation episodes, {cfg.workers} workers", flush=True)
     try:
@@ -91,6 +102,10 @@ def main(argv=None) -> int:
     paths = save(results, cfg.out)
     print("wrote " + ", ".join(str(x) for x in paths))
     return 0
+
+
+def main(argv=None) -> int:
+    return cli.command(_main, argv, prog=PROG)
 
 
 if __name__ == "__main__":

@@ -12,13 +12,35 @@ import numpy as np
 
 from .experiments.car_exact import *  # noqa: F401,F403  (the analysis's names, for ``from tinyoraac import car_exact``)
 from .experiments.car_exact import action_profile, families, full_throttle, improvement, saturate, stats
+from .lib import cli
+
+PROG = "python -m tinyoraac.car_exact"
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m tinyoraac.car_exact", description=__doc__.split("\n")[0])
-    ap.add_argument("--gamma", type=float, default=0.99)
-    ap.add_argument("--alpha", type=float, default=0.1)
-    args = ap.parse_args(argv)
+def parser() -> argparse.ArgumentParser:
+    ap = cli.Parser(prog=PROG, description=__doc__.split("\n")[0])
+    ap.add_argument("--gamma", type=float, default=0.99, metavar="X",
+                    help="discount γ in (0, 1] of the discounted rows (the undiscounted γ = 1 is always printed) "
+                         "(default: 0.99)")
+    ap.add_argument("--alpha", type=float, default=0.1, metavar="X",
+                    help="CVaR level α in (0, 1]: the mean of the worst α of returns (default: 0.1)")
+    return ap
+
+
+def check(args: argparse.Namespace) -> None:
+    """γ and α in (0, 1] (NaN and inf fail too), else a cli.UsageError naming the value."""
+    for flag, value, name in (("--gamma", args.gamma, "γ"), ("--alpha", args.alpha, "α")):
+        if not 0 < value <= 1:
+            raise cli.UsageError(f"{flag} {value:g}: {name} must be in (0, 1]")
+
+
+def main(argv=None) -> int:
+    return cli.command(_main, argv, prog=PROG)
+
+
+def _main(argv) -> int:
+    args = parser().parse_args(argv)
+    check(args)
     for name, pi in (("full throttle", full_throttle), ("saturate at v = 1", saturate)):
         for g in (1.0, args.gamma):
             s = stats(pi, gamma=g, alpha=args.alpha)
@@ -38,7 +60,8 @@ def main(argv=None) -> None:
     prof = action_profile(saturate, 0.5, 0.95, gamma=args.gamma, alpha=args.alpha)
     print(f"Z(s=(0.5, 0.95), a) under saturate, 201 actions in [-1, 1]: {len(np.unique(prof.round(6)))} distinct "
           f"CVaR values, ∂/∂a = 0 at {np.mean(np.diff(prof) == 0):.0%} of the grid")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -45,15 +45,16 @@ def replay(evals: list, budget: int) -> dict:
     return {"selected": best, "last": seen[-1]}
 
 
-def load(out: Path, datasets=None, rows=ROWS, seeds: int = 5) -> dict:
-    """``{dataset: {row: [results.json of each finished seed]}}``: ``table.load_runs`` of the sweep's own jobs."""
+def load(sweep: Path, datasets=None, rows=ROWS, seeds=range(5)) -> dict:
+    """``{dataset: {row: [results.json of each finished seed]}}``: ``table.load_runs`` of the sweep's own jobs
+    for the ``seeds`` given (a list of seeds, as ``--seeds``)."""
     from . import table  # the sweep's folder layout and reader, not a copy of them
-    out = Path(out)
-    if not out.is_dir():
-        raise TinyOraacError(f"no sweep folder {out}: run `python -m tinyoraac.table --out {out}` first")
-    runs = table.load_runs(table.make_jobs(list(datasets or table.MAIN_DATASETS), list(rows), seeds, out))
+    sweep, seeds = Path(sweep), [int(s) for s in seeds]
+    if not sweep.is_dir():
+        raise TinyOraacError(f"no sweep folder {sweep}: run `python -m tinyoraac.table --out {sweep}` first")
+    runs = table.load_runs(table.make_jobs(list(datasets or table.MAIN_DATASETS), list(rows), seeds, sweep))
     if not runs:
-        raise TinyOraacError(f"no finished runs of rows {list(rows)} under {out}")
+        raise TinyOraacError(f"no finished runs of rows {list(rows)} with seeds {seeds} under {sweep}")
     return runs
 
 

@@ -67,7 +67,7 @@ def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
 class CarConfig:
     """The car experiment: which runs, how long, how evaluated. Agent hyperparameters live in ``online``."""
     algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of online.ALGOS)
-    seeds: tuple = (0, 1, 2)                    # training seeds (the paper's 5: --seeds 0 1 2 3 4, ~12 minutes)
+    seeds: tuple = (0, 1, 2)                    # training seeds (the paper's 5: --seeds 0 1 2 3 4, ~7½ minutes)
     distortion: str = "cvar:0.1"                # RAAC's risk distortion (spec, file.py:fn or module:fn)
     env_steps: int = 16000                      # environment interactions per run, warm-up included
     warmup: int = 1000                          # warm-up steps: no updates yet (prefix, then the initial actor)
@@ -78,7 +78,7 @@ class CarConfig:
     online: dict = field(default_factory=dict)  # overrides of online.OnlineConfig fields (e.g. {"noise": 0.3})
     checkpoint_every: int = 1000                # save each run every this many steps in OUT/checkpoints (0: never)
     resume: bool = False                        # continue the runs saved in OUT/checkpoints (same settings)
-    trace_every: int = 0                        # every this many steps record the policy (``trace``; 0: never)
+    trace_every: int = 0                        # every this many steps record the policy (policy_trace.png; 0: never)
 
     QUICK = dict(seeds=(0,), env_steps=400, warmup=200, eval_episodes=20)
 
@@ -92,6 +92,7 @@ class CarConfig:
                                    **{**RECIPE, "eval_every": self.trace_every, **self.online})
 
     def check(self) -> None:
+        """Every setting in its domain, before any work: a TinyOraacError naming the first that is not."""
         bad = [a for a in self.algos if a not in online.ALGOS]
         if bad or not self.algos:
             raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(online.ALGOS)}")
@@ -99,10 +100,46 @@ class CarConfig:
             raise TinyOraacError("give at least one seed")
         if len(set(self.seeds)) != len(self.seeds):
             raise TinyOraacError(f"each seed once, please: got {list(self.seeds)}")
-        if self.population < 0:
-            raise TinyOraacError(f"population must be ≥ 0 (0: all seeds of an algorithm together), "
-                                 f"got {self.population}")
-        self.run_config(self.algos[0], self.seeds[0])  # validates the online fields
+        if min(self.seeds) < 0:
+            raise TinyOraacError(f"seeds must be ≥ 0, got {list(self.seeds)}")
+        for name in ("env_steps", "eval_episodes", "workers"):
+            if getattr(self, name) < 1:
+                raise TinyOraacError(f"{name} must be at least 1, got {getattr(self, name)}")
+        for name, zero in (("population", "all seeds of an algorithm"), ("checkpoint_every", "never"),
+                           ("trace_every", "never")):
+            if getattr(self, name) < 0:
+                raise TinyOraacError(f"{name} must be ≥ 0 (0: {zero}), got {getattr(self, name)}")
+        if not 0 <= self.warmup < self.env_steps:
+            raise TinyOraacError(f"need 0 ≤ warmup < env_steps (--warmup below --steps), got warmup={self.warmup}, "
+                                 f"env_steps={self.env_steps}")
+        check_online(self.run_config(self.algos[0], self.seeds[0]))  # validates the online fields
+
+
+# The OnlineConfig fields checked here beyond its own checks: counts ≥ 1, rates and levels in their domains.
+COUNTS = ("batch_size", "n_quantiles", "n_actor_quantiles", "critic_width", "buffer_size", "updates_per_step",
+          "actor_every", "log_every")
+DOMAINS = {"gamma": ("in [0, 1]", lambda x: 0 <= x <= 1), "alpha": ("in (0, 1]", lambda x: 0 < x <= 1),
+           "mu": ("in (0, 1]", lambda x: 0 < x <= 1), "lr_actor": ("> 0", lambda x: x > 0),
+           "lr_critic": ("> 0", lambda x: x > 0), "kappa": ("> 0", lambda x: x > 0),
+           "noise": ("≥ 0", lambda x: x >= 0), "reward_scale": ("> 0", lambda x: x > 0),
+           "actor_delay": ("≥ 0", lambda x: x >= 0), "eval_every": ("≥ 0", lambda x: x >= 0)}
+
+
+def check_online(rc: online.OnlineConfig) -> None:
+    """The settings of a run the trainer would refuse (or train nonsense with), refused before it starts."""
+    for name in COUNTS:
+        if getattr(rc, name) < 1:
+            raise TinyOraacError(f"the online setting {name} must be at least 1, got {getattr(rc, name)}")
+    for name, (allowed, ok) in DOMAINS.items():
+        if not ok(getattr(rc, name)):
+            raise TinyOraacError(f"the online setting {name} must be {allowed}, got {getattr(rc, name)}")
+    if any(int(h) < 1 for h in rc.actor_hidden) or not rc.actor_hidden:
+        raise TinyOraacError(f"the online setting actor_hidden must be widths ≥ 1, got {list(rc.actor_hidden)}")
+    start = rc.warmup if rc.learning_starts is None else rc.learning_starts
+    if start < rc.batch_size:
+        raise TinyOraacError(f"updates would start at step {start} (the warm-up), before the buffer holds one batch "
+                             f"of {rc.batch_size}: give a warmup of at least {rc.batch_size} (and more steps than "
+                             f"that) or a smaller batch (--set batch_size=...)")
 
 
 def trace(act) -> dict:
@@ -115,12 +152,17 @@ def trace(act) -> dict:
             "return": float(res["returns"][0]), "reached": bool(res["terminated"][0])}
 
 
+def checkpoint_dir(cfg: CarConfig, algo: str, seed: int) -> Path:
+    """Where the run (algo, seed) saves its checkpoint, and ``resume`` looks for it: OUT/checkpoints/ALGO-seedN."""
+    return Path(cfg.out) / "checkpoints" / f"{algo}-seed{seed}"
+
+
 def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[dict]:
     """Train one algorithm on ``seeds`` (several: as one ``population``, the same numbers as one by one, faster),
     evaluate each final policy; one ``_evaluate_run`` result per seed, plain data (it crosses process boundaries)."""
     rcs = [cfg.run_config(algo, s) for s in seeds]
     t0 = time.time()
-    dirs = [Path(cfg.out) / "checkpoints" / f"{algo}-seed{s}" if cfg.checkpoint_every else None for s in seeds]
+    dirs = [checkpoint_dir(cfg, algo, s) if cfg.checkpoint_every else None for s in seeds]
     kw = dict(checkpoint_every=cfg.checkpoint_every, resume=cfg.resume, prefix=drive_to_random_speed,
               evaluate=trace if cfg.trace_every else None)
     if len(seeds) == 1:
