@@ -49,6 +49,7 @@ def paths(tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "ro").mkdir()
     (tmp_path / "ro").chmod(0o500)
+    ro = "/proc" if os.geteuid() == 0 else str(tmp_path / "ro")   # root writes anywhere but /proc
     run = tmp_path / "run"
     run.mkdir()
     (run / "run.json").write_text(json.dumps({"algo": "o-wcpg", "dataset": "hopper-medium", "seed": 0}))
@@ -57,7 +58,7 @@ def paths(tmp_path):
     (tmp_path / "unfinished" / "run.json").write_text(json.dumps({"algo": "o-wcpg", "dataset": "hopper-medium"}))
     (tmp_path / "garbled").mkdir()
     (tmp_path / "garbled" / "run.json").write_text("{not json")
-    yield {name: str(tmp_path / name) for name in ("file", "empty", "ro", "run", "unfinished", "garbled")}
+    yield {**{name: str(tmp_path / name) for name in ("file", "empty", "run", "unfinished", "garbled")}, "ro": ro}
     (tmp_path / "ro").chmod(0o700)
 
 
@@ -144,8 +145,6 @@ CASES = {
                          ids=[f"{c}:{' '.join(argv)}" for c, cases in CASES.items() for argv, _, _ in cases])
 def test_a_wrong_invocation_is_a_short_error_before_any_work(command, argv, status, fragment, no_work, paths,
                                                              capsys):
-    if "{ro}" in " ".join(argv) and os.geteuid() == 0:
-        pytest.skip("root can write into a read-only folder")
     argv = [a.format(**paths) for a in argv]
     code = COMMANDS[command].main(argv)
     err = capsys.readouterr().err

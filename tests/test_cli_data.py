@@ -45,7 +45,8 @@ def paths(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
-    yield {"tmp": str(tmp_path), "file": str(tmp_path / "a_file"), "ro": str(ro), "hw": str(tmp_path / "hw")}
+    unwritable = "/proc/tinyoraac-ro" if ROOT else str(ro)       # root writes anywhere but /proc
+    yield {"tmp": str(tmp_path), "file": str(tmp_path / "a_file"), "ro": unwritable, "hw": str(tmp_path / "hw")}
     ro.chmod(0o700)
 
 
@@ -119,8 +120,6 @@ BAD = [
 
 @pytest.mark.parametrize("command, argv, fragment", BAD, ids=[f"{c}-{' '.join(a)}" for c, a, _ in BAD])
 def test_a_wrong_invocation_is_one_line_before_any_work(command, argv, fragment, paths, nothing_runs, capsys):
-    if "{ro}" in " ".join(argv) and ROOT:
-        pytest.skip("root writes into a read-only folder")
     argv = [a.format(**paths) for a in argv]
     assert MAINS[command](argv) == 2
     err = capsys.readouterr().err
