@@ -201,3 +201,26 @@ def test_a_redesigned_dataset_is_another_run(tmp_path, monkeypatch):
     assert not table.is_done(folder, cfg)
     with pytest.raises(TinyOraacError, match="earlier design of hopper-medium"):
         offline.saved_config(folder)
+
+
+# ------------------------------------------------------------------------------------------ the shipped summary
+def test_the_shipped_summary_holds_table_1_and_a_sweep_of_ones_own_takes_its_place(tmp_path):
+    from tinyoraac.experiments import results
+    summary = results.shipped()
+    assert summary["command"].startswith("python -m tinyoraac.table") and summary["config"]["seeds"] == [0, 1, 2, 3, 4]
+    cells, source = results.table1(list(table.MAIN_DATASETS), tmp_path / "no-sweep")
+    assert "shipped summary" in source and set(cells) == set(table.MAIN_DATASETS)
+    for rows in cells.values():
+        assert {"O-RAAC_0.1", "O-D4PG", "VAE", "Behavior"} <= set(rows)
+        for cell in rows.values():   # the summary is the mean of the per-seed numbers it ships
+            per_seed = [s["cvar_0.1"] for s in cell["per_seed"]]
+            assert cell["summary"]["cvar_0.1"]["mean"] == pytest.approx(np.mean(per_seed))
+    assert "| O-RAAC_0.1 |" in table.markdown(cells)                           # printed beside the paper
+    row, cfg, folder = table.make_jobs(["hopper-medium"], ["Behavior"], [0], tmp_path / "mine")[0]
+    folder.mkdir(parents=True)
+    metrics = {"cvar_0.1": 1.0, "mean": 2.0, "duration": 3.0}
+    (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": metrics,
+                                                     "final": metrics}))
+    cells, source = results.table1(["hopper-medium"], tmp_path / "mine")
+    assert source == f"the runs finished in {tmp_path / 'mine'}"
+    assert cells["hopper-medium"]["Behavior"]["summary"]["mean"]["mean"] == 2.0

@@ -22,6 +22,7 @@ if __name__ == "__main__":
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from . import oraac  # noqa: E402
@@ -110,7 +111,9 @@ def _main(argv=None) -> int:
     print(text)
     out = Path(cfg.out)
     atomic_write(out / "table.md", lambda tmp: Path(tmp).write_text(text))
-    write_json(out / "table.json", {"config": vars(a), "datasets": {k: {"algorithms": v} for k, v in table.items()}})
+    command = " ".join([PROG, *(argv if argv is not None else sys.argv[1:])])
+    write_json(out / "table.json", {"command": command, "config": dataclasses.asdict(cfg),
+                                    "datasets": {k: {"algorithms": v} for k, v in table.items()}})
     figures = write_figures(jobs, out) if not a.no_figures else []
     print(f"wrote {out}/table.md, {out}/table.json" + "".join(f", {p.name}" for p in figures))
     return 0
