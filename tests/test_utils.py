@@ -36,15 +36,19 @@ def test_quiet_prints_nothing(monkeypatch):
     assert _run(io.StringIO(), monkeypatch, quiet="1") == ""
 
 
-def test_parse_settings_reads_json_values_and_keeps_strings():
-    from tinyoraac.utils import parse_settings
-    got = parse_settings(["mu=0.05", "actor_hidden=[16, 16]", "actor_zero_init=false", "distortion=cvar:0.25"])
-    assert got == {"mu": 0.05, "actor_hidden": [16, 16], "actor_zero_init": False, "distortion": "cvar:0.25"}
+def test_in_a_running_kernel_one_display_is_updated_in_place(monkeypatch):
+    """A saved notebook keeps one progress line per run: the first print makes a display, the others update it."""
+    from IPython.core import interactiveshell
+    import IPython.display
+    shown = []
 
-
-def test_parse_settings_names_a_malformed_item_and_the_hint():
-    import pytest
-    from tinyoraac.utils import TinyOraacError, parse_settings
-    for item in ("mu", "=3", "not a key=1"):
-        with pytest.raises(TinyOraacError, match="KEY=VALUE with KEY one of the fields"):
-            parse_settings([item], "one of the fields")
+    class Handle:
+        def update(self, obj):
+            shown.append(("update", obj.data))
+    monkeypatch.setattr(interactiveshell.InteractiveShell, "initialized", classmethod(lambda cls: True))
+    monkeypatch.setattr(IPython.display, "display", lambda obj, display_id: shown.append(("new", obj.data))
+                        or Handle())
+    stream = _JupyterStream()
+    out = _run(stream, monkeypatch)
+    assert out == "" and [kind for kind, _ in shown] == ["new", "update", "update"]
+    assert shown[-1][1].startswith("train 3/3") and "loss=0.5" in shown[-1][1]

@@ -149,12 +149,11 @@ class Progress:
         self.total, self.desc, self.n = int(total), desc, 0
         self.stream = stream or sys.stderr
         self.every, self.enabled = every, enabled and os.environ.get("TINYORAAC_QUIET") != "1"
-        # a terminal, or a Jupyter output stream (which renders "\r" as an overwrite, so a notebook shows one
-        # updating line per training run instead of a new line every few seconds)
-        self.tty = (hasattr(self.stream, "isatty") and self.stream.isatty()) or \
-            type(self.stream).__module__.startswith("ipykernel")
+        # a terminal (one line rewritten with "\r"), or a notebook: one output that each print replaces
+        self.jupyter = type(self.stream).__module__.startswith("ipykernel")
+        self.tty = (hasattr(self.stream, "isatty") and self.stream.isatty()) or self.jupyter
         self.t0 = self.last = time.time()
-        self.info = ""
+        self.info, self.handle = "", None
 
     def update(self, n: int = 1, **values) -> None:
         self.n += n
@@ -172,17 +171,35 @@ class Progress:
         eta = (self.total - self.n) / rate if rate > 0 else float("inf")
         line = (f"{self.desc} {self.n}/{self.total} [{now - self.t0:.0f}s elapsed, "
                 f"{eta:.0f}s left] {self.info}")
+        if self.jupyter and self._show(line):
+            return
         if self.tty:
             self.stream.write("\r" + line[:150].ljust(150))
         else:
             self.stream.write(line + "\n")
         self.stream.flush()
 
+    def _show(self, line: str) -> bool:
+        """In a notebook, one display output updated in place (``IPython.display``, a display id): the saved
+        notebook keeps one line per run, not one per print. False outside a running kernel."""
+        try:
+            from IPython.core.interactiveshell import InteractiveShell
+            from IPython.display import Pretty, display
+        except ImportError:
+            return False
+        if not InteractiveShell.initialized():
+            return False
+        if self.handle is None:
+            self.handle = display(Pretty(line), display_id=True)
+        else:
+            self.handle.update(Pretty(line))
+        return True
+
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
-        if self.enabled and self.tty:
+        if self.enabled and self.tty and self.handle is None:
             self.stream.write("\n")
             self.stream.flush()
 
@@ -194,21 +211,6 @@ def progress(iterable: Iterable, total: int | None = None, desc: str = "") -> It
         for x in iterable:
             yield x
             p.update(1)
-
-
-def parse_settings(items, hint: str = "a setting") -> dict:
-    """``--set KEY=VALUE`` options to ``{KEY: VALUE}``; VALUE is read as JSON (numbers, true/false, [64, 64]) and
-    kept as a plain string otherwise (e.g. a distortion spec). TinyOraacError names a malformed item and ``hint``."""
-    out = {}
-    for item in items:
-        key, eq, value = item.partition("=")
-        if not eq or not key.isidentifier():
-            raise TinyOraacError(f"--set {item!r}: expected KEY=VALUE with KEY {hint}")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
 
 
 def as_generator(seed_or_rng) -> np.random.Generator:
