@@ -242,22 +242,27 @@ def load_runs(jobs: list) -> dict:
     return runs
 
 
-def write_figures(jobs: list, out: Path) -> list:
-    """learning_curves.png, risk_histograms.png (medium_hist) and, for a λ sweep, lambda_ablation.png."""
+def write_figures(jobs: list, out: Path, runs: dict | None = None, prefix: str = "") -> list:
+    """learning_curves.png, risk_histograms.png (medium_hist) and, for a λ sweep, lambda_ablation.png in ``out``,
+    each name after ``prefix``; ``runs``: the finished runs to draw (default ``load_runs(jobs)``)."""
     from ..plots import offline as plots_offline  # matplotlib only when figures are asked for
-    runs = load_runs(jobs)
-    paths = [out / "learning_curves.png"]
-    plots_offline.learning_curves(runs, paths[0])
+    from ..plots.common import close
+    runs, paths = load_runs(jobs) if runs is None else runs, [Path(out) / f"{prefix}learning_curves.png"]
+    close(plots_offline.learning_curves(runs, paths[0]))
     if any(r in rows for rows in runs.values() for r in ("O-RAAC_0.1", "O-D4PG")):
-        paths.append(out / "risk_histograms.png")
-        plots_offline.risk_histograms(runs, path=paths[-1])
-    points: dict = {}
-    for _, cfg, res in finished(jobs):
+        paths.append(Path(out) / f"{prefix}risk_histograms.png")
+        close(plots_offline.risk_histograms(runs, path=paths[-1]))
+    points: dict = {}                    # {(row, dataset): {λ: [selected CVaR_0.1 per seed]}}, λ runs only
+    for key, cfg, res in finished(jobs):
         if cfg.lam is not None:
-            points.setdefault(cfg.dataset, {}).setdefault(cfg.lam, []).append(res["selected"]["cvar_0.1"])
-    if points:
-        paths.append(out / "lambda_ablation.png")
-        plots_offline.lambda_ablation(points, paths[-1])
+            points.setdefault((key.replace(f" λ={cfg.lam:g}", ""), cfg.dataset), {}).setdefault(cfg.lam, []).append(
+                res["selected"]["cvar_0.1"])
+    if points:                           # a series per dataset (and per row, when several rows have λ runs)
+        rows = list(dict.fromkeys(row for row, _ in points))
+        series = {name + (f" {row}" if len(rows) > 1 else ""): v for (row, name), v in points.items()}
+        paths.append(Path(out) / f"{prefix}lambda_ablation.png")
+        close(plots_offline.lambda_ablation(series, paths[-1], title=f"{', '.join(rows)}: CVaR$_{{0.1}}$ of the "
+                                            f"selected policy ({jobs[0][1].final_episodes} episodes) against λ"))
     return paths
 
 

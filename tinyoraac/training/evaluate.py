@@ -90,7 +90,12 @@ def summary(result: dict, alpha: float = 0.1) -> dict:
 def risk_histogram(ds: dict, obs=None, bins: int = 60) -> dict:
     """Histogram of the risk variable (signed: velocity, or pitch) of the dataset's next states and, given
     rollout observations ``obs`` (n, L+1, S; NaN-padded), of the states a policy visits, on the same bins.
-    The data for the paper's figure "medium_hist"; the safe region is ``x ≤ threshold`` (|x| for pitch)."""
+    The data for the paper's figure "medium_hist"; the safe region is ``x ≤ threshold`` (|x| for pitch).
+
+    The bins span [lo, hi] (the data's 0.1 % and 99.9 % quantiles, widened to show the threshold); a value
+    beyond them is counted in the edge bin it lies past (``data``, ``policy``), and also in ``data_outside`` /
+    ``policy_outside`` = [below lo, above hi], so that a plot can take it out of the edge bins: the edge bins
+    minus these are the in-range counts, and ``sum(bins)`` is the number of finite values."""
     risk = ds["metadata"]["risk"]
     index = risk["index"]
     x_data = np.asarray(ds["next_observations"])[:, index]
@@ -99,8 +104,17 @@ def risk_histogram(ds: dict, obs=None, bins: int = 60) -> dict:
     lo, hi = min(lo, -1.25 * thr) if risk["two_sided"] else min(lo, 0.75 * thr), max(hi, 1.25 * thr)
     edges = np.linspace(lo, hi, bins + 1)
     out = {"edges": edges, "data": np.histogram(np.clip(x_data, lo, hi), edges)[0],
-           "threshold": risk["threshold"], "two_sided": risk["two_sided"], "variable": risk.get("name", "")}
+           "threshold": risk["threshold"], "two_sided": risk["two_sided"], "variable": risk.get("name", ""),
+           "data_outside": _outside(x_data, lo, hi)}
     if obs is not None:
         x = np.asarray(obs)[:, 1:, index].ravel()            # (n·L,) the states reached by the steps
         out["policy"] = np.histogram(np.clip(x[np.isfinite(x)], lo, hi), edges)[0]
+        out["policy_outside"] = _outside(x, lo, hi)
     return out
+
+
+def _outside(x, lo: float, hi: float) -> list:
+    """[number of finite values below lo, number above hi]."""
+    x = np.asarray(x)
+    x = x[np.isfinite(x)]
+    return [int(np.sum(x < lo)), int(np.sum(x > hi))]
