@@ -34,22 +34,11 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("solution", metavar="SOLUTION", help="the student's file, e.g. hw1/cvar.py")
     g.add_argument("--fast", action="store_true",
                    help="skip the behaviour check (training, about 10 s per seed); the verdict then says so, exit 3")
-    g.add_argument("--seed", type=_seed, default=None,
+    g.add_argument("--seed", type=cli.typed(int, bound=0), default=None,
                    help="repeat a grading run: the seed its report printed (≥ 0; default: drawn fresh)")
     g.add_argument("--timeout", type=float, default=TIMEOUT,
                    help=f"seconds the student's process may take for the import and all calls (default {TIMEOUT:g})")
     return p
-
-
-def _seed(text: str) -> int:
-    """An argparse type: a whole number ≥ 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text} is not allowed: a seed must be ≥ 0")
-    return value
 
 
 def main(argv=None) -> int:

@@ -142,10 +142,10 @@ def add_fields(parser: argparse.ArgumentParser, cls, names=None, flags: dict | N
         if kind is bool:
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
         elif kind is tuple:
-            parser.add_argument(flag, nargs="+", type=_typed(_element(default, cls, name), bound), metavar=name.upper(),
+            parser.add_argument(flag, nargs="+", type=typed(_element(default, cls, name), bound), metavar=name.upper(),
                                 **kw)
         else:
-            parser.add_argument(flag, type=_typed(kind, bound, optional), metavar=_metavar(kind, name), **kw)
+            parser.add_argument(flag, type=typed(kind, bound, optional), metavar=_metavar(kind, name), **kw)
 
 
 def _show(default) -> str:
@@ -156,8 +156,9 @@ def _metavar(kind, name: str) -> str:
     return {int: "N", float: "X"}.get(kind, name.upper())
 
 
-def _typed(kind, bound=None, optional=False):
-    """An argparse ``type``: the value converted by ``kind`` and checked against ``bound``."""
+def typed(kind, bound=None, optional=False):
+    """An argparse ``type``: the value converted by ``kind`` and checked against ``bound`` (1: at least 1, 0: ≥ 0),
+    for options that are not config fields (``add_fields`` uses it for those that are)."""
     def parse(text: str):
         try:
             value = convert(text, kind, optional)
@@ -292,4 +293,4 @@ def _fail(prog: str, e: BaseException, status: int) -> int:
 
 
 __all__ = ["UsageError", "Parser", "comments", "field_type", "convert", "add_fields", "given", "settings", "check_out",
-           "check_file_out", "usage", "nothing_to_resume", "use_cache", "add_cache", "command"]
+           "typed", "check_file_out", "usage", "nothing_to_resume", "use_cache", "add_cache", "command"]
