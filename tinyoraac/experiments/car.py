@@ -112,36 +112,10 @@ class CarConfig:
         if not 0 <= self.warmup < self.env_steps:
             raise TinyOraacError(f"need 0 ≤ warmup < env_steps (--warmup below --steps), got warmup={self.warmup}, "
                                  f"env_steps={self.env_steps}")
-        check_online(self.run_config(self.algos[0], self.seeds[0]))  # validates the online fields
+        self.run_config(self.algos[0], self.seeds[0])  # OnlineConfig checks the online fields
 
 
 # The OnlineConfig fields checked here beyond its own checks: counts ≥ 1, rates and levels in their domains.
-COUNTS = ("batch_size", "n_quantiles", "n_actor_quantiles", "critic_width", "buffer_size", "updates_per_step",
-          "actor_every", "log_every")
-DOMAINS = {"gamma": ("in [0, 1]", lambda x: 0 <= x <= 1), "alpha": ("in (0, 1]", lambda x: 0 < x <= 1),
-           "mu": ("in (0, 1]", lambda x: 0 < x <= 1), "lr_actor": ("> 0", lambda x: x > 0),
-           "lr_critic": ("> 0", lambda x: x > 0), "kappa": ("> 0", lambda x: x > 0),
-           "noise": ("≥ 0", lambda x: x >= 0), "reward_scale": ("> 0", lambda x: x > 0),
-           "actor_delay": ("≥ 0", lambda x: x >= 0), "eval_every": ("≥ 0", lambda x: x >= 0)}
-
-
-def check_online(rc: online.OnlineConfig) -> None:
-    """The settings of a run the trainer would refuse (or train nonsense with), refused before it starts."""
-    for name in COUNTS:
-        if getattr(rc, name) < 1:
-            raise TinyOraacError(f"the online setting {name} must be at least 1, got {getattr(rc, name)}")
-    for name, (allowed, ok) in DOMAINS.items():
-        if not ok(getattr(rc, name)):
-            raise TinyOraacError(f"the online setting {name} must be {allowed}, got {getattr(rc, name)}")
-    if any(int(h) < 1 for h in rc.actor_hidden) or not rc.actor_hidden:
-        raise TinyOraacError(f"the online setting actor_hidden must be widths ≥ 1, got {list(rc.actor_hidden)}")
-    start = rc.warmup if rc.learning_starts is None else rc.learning_starts
-    if start < rc.batch_size:
-        raise TinyOraacError(f"updates would start at step {start} (the warm-up), before the buffer holds one batch "
-                             f"of {rc.batch_size}: give a warmup of at least {rc.batch_size} (and more steps than "
-                             f"that) or a smaller batch (--set batch_size=...)")
-
-
 def trace(act) -> dict:
     """How a policy looks during training (``--trace-every``): a(x = 1, v) on ``TRACE_V`` and one greedy episode
     from rest (the dynamics are deterministic, so its steps and risky steps are the policy's; Table 2's counts)."""
@@ -265,12 +239,13 @@ def save(results: dict, out: str | Path) -> list[Path]:
     if traces:   # {"x", "v" (the grid), "algorithms": {name: {seed: [{env_step, policy, total_steps, ...}]}}}
         doc["traces"] = {"x": TRACE_X, "v": TRACE_V.tolist(), "algorithms": traces}
     write_json(out / "results.json", doc)
-    figs = {"car_trajs.png": plots.trajectories({n: [(r["obs"], r["actions"]) for r in by[n]] for n in names}),
-            "returns.png": plots.return_histograms({n: np.concatenate([r["returns"] for r in by[n]])
-                                                    for n in names}),
+    figs = {"car_trajs.png": plots.trajectories({n: {r["seed"]: (r["obs"], r["actions"]) for r in by[n]}
+                                                 for n in names}),
+            "returns.png": plots.return_histograms({n: [r["returns"] for r in by[n]] for n in names}),
             "quantiles.png": plots.quantile_functions(
                 {n: {"tau": TAU, "learned": np.stack([r["quantiles"] for r in by[n]]),
-                     "empirical": np.stack([r["discounted"] for r in by[n]]), "gaussian": n == "WCPG"}
+                     "empirical": np.stack([r["discounted"] for r in by[n]]), "seeds": [r["seed"] for r in by[n]],
+                     "gaussian": n == "WCPG"}
                  for n in names})}
     if traces:
         figs["policy_trace.png"] = plots.policy_trace(traces, TRACE_V, TRACE_X)

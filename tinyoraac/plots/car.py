@@ -2,8 +2,10 @@
 Figure and, given a ``path``, saves it as a PNG.
 
 * ``trajectories``: the paper's "car_trajs" figure (Appendix "Car"): position, velocity (with the speed limit)
-  and acceleration against time, one line per seed, one column per algorithm;
-* ``return_histograms``: the distribution of evaluation returns per algorithm, mean and CVaR_α marked;
+  and acceleration against time, one line per seed (shade and line style named in a legend), one column per
+  algorithm;
+* ``return_histograms``: the distribution of evaluation returns per algorithm, seeds pooled, pooled mean and
+  CVaR_α marked and given in the title;
 * ``quantile_functions``: the learned quantile function Z(s0, π(s0); τ) against the empirical quantiles of the
   discounted returns of rollouts from s0 (for WCPG the Gaussian μ + σΦ⁻¹(τ));
 * ``policy_trace``: the car's policy a(x = 1, v) against training time, one panel per algorithm and seed.
@@ -16,84 +18,134 @@ from ..metrics import cvar
 from .common import _save, plt
 
 COLORS = {"RAAC": "tab:blue", "D4PG": "tab:red", "WCPG": "tab:green"}
+SHADES = {"RAAC": "Blues", "D4PG": "Reds", "WCPG": "Greens"}        # one colour map per algorithm: a shade per seed
+STYLES = ["-", "--", "-.", ":", (0, (5, 1, 1, 1))]                  # and a line style per seed
 
 
 def _color(name: str, i: int = 0):
     return COLORS.get(name.upper(), f"C{i % 10}")
 
 
+def _seed_looks(name: str, j: int, n: int) -> list[dict]:
+    """n (colour, line style) pairs for the seeds of algorithm ``name`` (column j): shades of its colour from
+    mid to dark, so that every seed can be told apart and the algorithm still reads as one colour."""
+    cmap = plt.get_cmap(SHADES.get(name.upper(), "Greys"))
+    if name.upper() not in SHADES and n == 1:
+        return [dict(color=_color(name, j), ls="-")]
+    return [dict(color=cmap(0.45 + 0.5 * k / max(n - 1, 1)), ls=STYLES[k % len(STYLES)]) for k in range(n)]
+
+
+def _by_seed(runs) -> dict:
+    """{seed: value} from a dict (kept) or a list (seeds 0, 1, ... in order)."""
+    return dict(runs) if isinstance(runs, dict) else dict(enumerate(runs))
+
+
+def _groups(trajs: dict) -> list[tuple[list, tuple]]:
+    """Seeds whose trajectories are identical, grouped: [([seeds], (obs, actions)), ...] in seed order."""
+    groups = []
+    for seed, (obs, act) in trajs.items():
+        obs, act = np.asarray(obs), np.asarray(act)
+        for seeds, (o, a) in groups:
+            if o.shape == obs.shape and np.array_equal(o, obs, equal_nan=True) and np.array_equal(a, act):
+                seeds.append(seed)
+                break
+        else:
+            groups.append(([seed], (obs, act)))
+    return groups
+
+
+def _seeds_label(seeds: list) -> str:
+    return f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {', '.join(map(str, seeds))} (identical)"
+
+
 def trajectories(trajs: dict, dt: float = 0.1, speed_limit: float = 1.0, goal: float = 2.5, path=None):
-    """``trajs`` = {algo: [(obs (L+1, 2), actions (L, 1)), ...] one pair per seed}: a 3 × n_algos grid."""
+    """``trajs`` = {algo: {seed: (obs (L+1, 2), actions (L, 1))}} (or a list, one pair per seed 0, 1, ...): a
+    3 × n_algos grid, one line per seed (a shade and a line style each, named in the column's legend; seeds that
+    drove exactly the same trajectory share one line)."""
     names = list(trajs)
-    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names), 7.5), sharex=True, sharey="row",
+    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names), 8.0), sharex=True, sharey="row",
                              squeeze=False)
+    reached = []
     for j, name in enumerate(names):
-        for k, (obs, act) in enumerate(trajs[name]):
-            obs, act = np.asarray(obs), np.asarray(act)
+        groups = _groups(_by_seed(trajs[name]))
+        for (seeds, (obs, act)), look in zip(groups, _seed_looks(name, j, len(groups))):
             t = np.arange(len(obs)) * dt                                            # (L+1,)
-            kw = dict(color=_color(name, j), alpha=0.75, lw=1.4, label=f"seed {k}" if j == 0 else None)
-            axes[0, j].plot(t, obs[:, 0], **kw)
+            kw = dict(look, alpha=0.9, lw=1.6)
+            axes[0, j].plot(t, obs[:, 0], label=_seeds_label(seeds), **kw)
             axes[1, j].plot(t, obs[:, 1], **kw)
             axes[2, j].step(t[:-1], act[:, 0], where="post", **kw)
+            if np.nanmax(obs[:, 0]) >= goal:
+                reached.append(len(obs))
         axes[0, j].axhline(goal, color="k", ls=":", lw=1)
         axes[1, j].axhline(speed_limit, color="k", ls="--", lw=1)
         axes[1, j].text(0.02, speed_limit, " speed limit", va="bottom", transform=axes[1, j].get_yaxis_transform())
         axes[0, j].set_title(name)
+        axes[0, j].legend(fontsize=7.5, loc="upper left", handlelength=3)      # the road starts at x = 0: room
         axes[2, j].set_xlabel("time (s)")
-    for i, label in enumerate(["position x", "velocity v", "acceleration a"]):
+    for i, label in enumerate(["position x (goal 2.5 dotted)", "velocity v", "acceleration a"]):
         axes[i, 0].set_ylabel(label)
     axes[2, 0].set_ylim(-1.1, 1.1)
     # a policy that never reaches the goal drives off for 400 steps: keep the axes on the interesting region
-    axes[0, 0].set_ylim(-0.3, goal + 0.5)
+    axes[0, 0].set_ylim(-0.3, goal + 1.6)
     axes[1, 0].set_ylim(-0.3, 2.6)
-    reached = [len(o) for runs in trajs.values() for o, _ in runs if np.nanmax(np.asarray(o)[:, 0]) >= goal]
     if reached:
-        axes[2, 0].set_xlim(0, 1.3 * max(reached) * dt)
+        axes[2, 0].set_xlim(0, 1.15 * max(reached) * dt)
     fig.suptitle("Car trajectories of the final policies (one line per seed; axes clipped to the road to the goal)")
     fig.tight_layout()
     return _save(fig, path)
 
 
 def return_histograms(returns: dict, alpha: float = 0.1, path=None):
-    """``returns`` = {algo: array of episode returns (pooled over seeds)}: one panel per algorithm."""
+    """``returns`` = {algo: [episode returns of seed 0, of seed 1, ...]} (or one array): one panel per
+    algorithm, the episodes of all seeds pooled; the title gives the pooled mean and CVaR_α (Table 2 averages
+    the per-seed values instead), the lines mark them."""
     names = list(returns)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
     for j, name in enumerate(names):
-        r, ax = np.asarray(returns[name], float).ravel(), axes[0, j]
+        per_seed = returns[name] if isinstance(returns[name], (list, tuple)) else [returns[name]]
+        r, ax = np.concatenate([np.asarray(x, float).ravel() for x in per_seed]), axes[0, j]
         lo, hi = r.min(), r.max()                  # own range per panel; the car's returns are multiples of 5
         bins = np.arange(lo - 2.5, hi + 7.5, 5.0) if hi - lo <= 400 else np.linspace(lo - 5, hi + 5, 40)
         ax.hist(r, bins=bins, color=_color(name, j), alpha=0.7)
         m, c = r.mean(), cvar(r, alpha)
-        ax.axvline(m, color="k", lw=1.5, label=f"mean {m:.1f}")
-        ax.axvline(c, color="k", ls="--", lw=1.5, label=f"CVaR$_{{{alpha:g}}}$ {c:.1f}")
-        ax.set_title(name)
+        ax.axvline(m, color="k", lw=1.5)
+        ax.axvline(c, color="k", ls="--", lw=1.5)
+        seeds = f"{len(per_seed)} seeds pooled, " if len(per_seed) > 1 else ""
+        ax.set_title(f"{name} ({seeds}{r.size} episodes)\nmean {m:.1f}, CVaR$_{{{alpha:g}}}$ {c:.1f}", fontsize=10)
         ax.set_xlabel("episode return")
-        ax.legend(fontsize=8, loc="best")
     axes[0, 0].set_ylabel("episodes")
-    fig.tight_layout()
+    handles = [plt.Line2D([], [], color="k", lw=1.5), plt.Line2D([], [], color="k", ls="--", lw=1.5)]
+    fig.legend(handles, ["mean (pooled)", f"CVaR$_{{{alpha:g}}}$ (pooled)"], loc="lower center", ncol=2,
+               fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))                                  # the legend below the panels
     return _save(fig, path)
 
 
 def quantile_functions(curves: dict, path=None):
     """``curves`` = {algo: {"tau" (N,), "learned" (seeds, N), "empirical" (seeds, n) discounted returns
-    from s0}}: per seed, the critic's quantile curve (colour) and that policy's empirical quantiles (dashed)."""
+    from s0, optional "seeds" (their numbers), "gaussian"}}: per seed (a shade each), the critic's quantile
+    curve (solid) and that policy's empirical quantiles from rollouts (dashed, same shade)."""
     names = list(curves)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.4), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.9), sharey=True, squeeze=False)
     for j, name in enumerate(names):
         c, ax = curves[name], axes[0, j]
         tau = np.asarray(c["tau"])
-        for k, z in enumerate(np.atleast_2d(c["learned"])):
-            ax.plot(tau, z, color=_color(name, j), alpha=0.6, lw=1.2, label="learned Z(s0, π(s0); τ)" if k == 0
-                    else None)
-        for k, e in enumerate(np.atleast_2d(np.asarray(c["empirical"], float))):   # one row per seed
+        learned = np.atleast_2d(c["learned"])                                      # (seeds, N)
+        empirical = np.atleast_2d(np.asarray(c["empirical"], float))               # (seeds, n)
+        seeds = list(c.get("seeds", range(len(learned))))
+        for k, (z, e, look) in enumerate(zip(learned, empirical, _seed_looks(name, j, len(learned)))):
             emp = np.quantile(e, tau, method="inverted_cdf")                        # (N,)
-            ax.plot(tau, emp, color="k", lw=1, ls="--", label="empirical (rollouts)" if k == 0 else None)
+            ax.plot(tau, z, color=look["color"], lw=1.6, label=f"seed {seeds[k]}")
+            ax.plot(tau, emp, color=look["color"], lw=1.2, ls="--")
         ax.axvspan(0, 0.1, color="0.9", zorder=0)
-        ax.set_title(name + (" (Gaussian)" if c.get("gaussian") else ""))
-        ax.set_xlabel("quantile level τ")
-        ax.legend(fontsize=8, loc="lower right")
+        ax.set_title(name + (" (Gaussian μ + σΦ⁻¹(τ))" if c.get("gaussian") else ""))
+        ax.set_xlabel("quantile level τ (grey: τ ≤ 0.1, the CVaR's tail)")
+        ax.legend(fontsize=7.5, loc="lower right")
     axes[0, 0].set_ylabel("discounted return from s0")
-    fig.tight_layout()
+    handles = [plt.Line2D([], [], color="0.3", lw=1.6), plt.Line2D([], [], color="0.3", lw=1.2, ls="--")]
+    fig.legend(handles, ["learned Z(s0, π(s0); τ)", "empirical quantiles of that policy's rollouts"],
+               loc="lower center", ncol=2, fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return _save(fig, path)
 
 
