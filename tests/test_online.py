@@ -179,8 +179,17 @@ def test_prefix_mode_records_which_actions_were_the_agents(monkeypatch):
 
 
 @pytest.mark.parametrize("kw, message", [(dict(n_step=0), "n_step"), (dict(prefix_prob=1.5), "prefix_prob"),
-                                         (dict(explore_len=-1), "explore_len")])
+                                         (dict(explore_len=-1), "explore_len"),
+                                         (dict(kappa=0.0), "kappa must be > 0, got 0.0"),
+                                         (dict(gamma=1.5), r"gamma must be in \[0, 1\]"),
+                                         (dict(mu=0.0), r"mu must be in \(0, 1\]"),
+                                         (dict(n_quantiles=0), "n_quantiles must be at least 1"),
+                                         (dict(actor_hidden=(64, 0)), "actor_hidden must be widths ≥ 1"),
+                                         (dict(actor_hidden=()), "actor_hidden"),
+                                         (dict(warmup=40, batch_size=64), "start at step 40.*batch of 64"),
+                                         (dict(warmup=10, learning_starts=20, batch_size=32), "start at step 20")])
 def test_bad_recipe_settings_are_refused(kw, message):
+    """Every online run is checked where its config is made (not only the car's command), before any work."""
     with pytest.raises(TinyOraacError, match=message):
         online.OnlineConfig(**kw)
 

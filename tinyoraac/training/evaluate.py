@@ -7,8 +7,10 @@ the same returns. It works for any gymnasium env (the car, the MuJoCo wrappers);
 ``info["risky"]`` (missing: never risky).
 
 ``summary(result)`` gives the numbers of the paper's tables: CVaR_0.1 and mean of the returns
-(``metrics.summarize``), mean duration (steps) and mean number of risky steps per episode. ``risk_histogram``
-puts the states a policy visits beside a dataset's on the risk variable (the paper's figure "medium_hist").
+(``metrics.summarize``), mean duration (steps) and the mean number of risky steps per episode: steps whose
+*next* state is risky (``info["risky"]`` of the step), i.e. the risky time points among s_1 … s_T, which is what
+Table 2's "Risky Steps" counts. ``risk_histogram`` puts the states a policy visits beside a dataset's on the
+risk variable (the paper's figure "medium_hist").
 """
 from __future__ import annotations
 

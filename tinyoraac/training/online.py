@@ -45,12 +45,21 @@ import numpy as np
 from .. import distortions, oraac
 from ..baselines import wcpg
 from ..nn import F32, check_finite
-from ..utils import DivergenceError, Progress, TinyOraacError, TrainingInterrupted, interrupt_between_steps
+from ..utils import (NONNEGATIVE, OPEN_UNIT, POSITIVE, UNIT, DivergenceError, Progress, TinyOraacError,
+                     TrainingInterrupted, check_fields, interrupt_between_steps)
 from . import checkpoint
 from .replay import ReplayBuffer
 
 # name -> (agent, its preset algo)
 ALGOS = {"raac": (oraac.AGENT, "raac"), "d4pg": (oraac.AGENT, "raac"), "wcpg": (wcpg.AGENT, "wcpg")}
+
+# What OnlineConfig refuses before a run starts: settings that count something (≥ 1), the domains of the others.
+COUNTS = ("batch_size", "n_quantiles", "n_actor_quantiles", "critic_width", "buffer_size", "updates_per_step",
+          "actor_every", "log_every", "n_step")
+DOMAINS = {"gamma": UNIT, "prefix_prob": UNIT, "alpha": OPEN_UNIT, "mu": OPEN_UNIT,
+           "actor_hidden": ("widths ≥ 1", lambda h: len(h) > 0 and all(int(w) >= 1 for w in h)),
+           **dict.fromkeys(("lr_actor", "lr_critic", "kappa", "reward_scale"), POSITIVE),
+           **dict.fromkeys(("noise", "actor_delay", "eval_every", "explore_len", "prefix_steps"), NONNEGATIVE)}
 
 
 @dataclass
@@ -97,15 +106,16 @@ class OnlineConfig:
             raise TinyOraacError(f"unknown algorithm {self.algo!r}; choose one of {sorted(ALGOS)}")
         if self.warmup_mode not in ("constant", "uniform", "prefix"):
             raise TinyOraacError(f"warmup_mode must be 'constant', 'uniform' or 'prefix', got {self.warmup_mode!r}")
-        if self.n_step < 1 or self.explore_len < 0 or self.prefix_steps < 0 or not 0 <= self.prefix_prob <= 1:
-            raise TinyOraacError(f"need n_step ≥ 1, explore_len ≥ 0, prefix_steps ≥ 0 and 0 ≤ prefix_prob ≤ 1, got "
-                                 f"n_step={self.n_step}, explore_len={self.explore_len}, "
-                                 f"prefix_steps={self.prefix_steps}, prefix_prob={self.prefix_prob}")
         if not 0 <= self.warmup < self.env_steps:
-            raise TinyOraacError(f"need 0 ≤ warmup < env_steps, got warmup={self.warmup}, "
-                                 f"env_steps={self.env_steps}")
+            raise TinyOraacError(f"need 0 ≤ warmup < env_steps, got warmup={self.warmup}, env_steps={self.env_steps}")
         if self.batch_size > self.buffer_size:
             raise TinyOraacError("batch_size cannot exceed buffer_size")
+        check_fields(self, COUNTS, DOMAINS, "online setting")
+        start = self.warmup if self.learning_starts is None else self.learning_starts
+        if start < self.batch_size:
+            raise TinyOraacError(f"updates would start at step {start}, before the buffer holds one batch of "
+                                 f"{self.batch_size}: give a warm-up of at least {self.batch_size} (and more steps) "
+                                 f"or a smaller batch (--set batch_size=...)")
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
 
     def agent_config(self):
@@ -155,9 +165,6 @@ class Run:
         self.history = {"config": config.to_dict(), "state": self.state, "agent": self.agent, "log": [],
                         "episodes": [], "evals": []}
         self.start = config.warmup if config.learning_starts is None else config.learning_starts
-        if self.start < config.batch_size:
-            raise TinyOraacError(f"updates start at step {self.start}, before the buffer holds one batch "
-                                 f"({config.batch_size}); raise learning_starts / warmup")
         self.obs, _ = self.env.reset(seed=int(rng.integers(2 ** 31)))
         self.held, self.plen = self._new_episode(0)
         self.ep_return, self.ep_len, self.ep_risky, self.t0, self.done, self.metrics = 0.0, 0, 0, 0, False, {}
@@ -263,13 +270,11 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
     "evals": [{"env_step", metrics}]}``. With ``checkpoint_dir`` the run (agent, replay buffer, environment and
     loop) is saved every ``checkpoint_every`` environment steps, at the end and on Ctrl-C (between steps), and
     ``resume=True`` continues it to exactly the parameters of an uninterrupted run; the environment must have
-    ``get_state`` / ``set_state`` (the car has). ``prefix(rng) -> (action (A,), steps)`` draws the exploratory
-    prefix of ``warmup_mode="prefix"`` (None: a uniform action in the warm-up range for U{0..prefix_steps} steps).
+    ``get_state`` / ``set_state`` (the car has). ``prefix(rng) -> (action (A,), steps)``: see the module docstring.
     """
     run = Run(config, make_env, s_mean, s_std, evaluate=evaluate, progress=progress, desc=desc,
               checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
-    # np.errstate: autograd's tanh gradient 1/cosh² overflows to 1/inf = 0 for a saturated actor; that is the
-    # correct limit, so the warning is silenced rather than shown to every user.
+    # np.errstate: autograd's tanh gradient 1/cosh² overflows to 1/inf = 0 for a saturated actor, the right limit
     with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c, run.bar:
         for t in run.steps():
             run.begin(t, ctrl_c.requested)
