@@ -20,16 +20,14 @@ import dataclasses  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from .baselines import bear, wcpg  # noqa: E402
 from .experiments.offline import *  # noqa: E402,F401,F403  (the run's names, for ``from tinyoraac import offline``)
+from .experiments.algorithms import config_class  # noqa: E402
 from .experiments.offline import ALGORITHMS, BUDGETS, OfflineConfig, label, run, saved_config  # noqa: E402
 from .lib import cli  # noqa: E402
-from .oraac import Config as OraacConfig  # noqa: E402
 from .training import checkpoint  # noqa: E402
 
 PROG = "python -m tinyoraac.offline"
 OPTIONS = [f.name for f in dataclasses.fields(OfflineConfig) if f.name != "agent"]  # agent: --set KEY=VALUE
-AGENT_CONFIGS = {"o-wcpg": wcpg.Config, "bear": bear.Config}  # --set's keys by algorithm (else oraac.Config)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -61,7 +59,7 @@ def setup(argv=None) -> tuple[OfflineConfig, Path, argparse.Namespace]:
     typed = cli.given(a, OfflineConfig, OPTIONS)
     with cli.usage():
         algo = typed.get("algo", OfflineConfig.algo)
-        agent = cli.settings(a.set, AGENT_CONFIGS.get(algo, OraacConfig), what=f"a setting of {algo}'s Config")
+        agent = cli.settings(a.set, config_class(algo), what=f"a setting of {algo}'s Config")
         if a.resume:
             if a.out is None:
                 raise cli.UsageError("--resume continues the run saved in --out: give --out DIR")

@@ -25,10 +25,8 @@ import dataclasses  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from . import oraac  # noqa: E402
-from .baselines import bear, wcpg  # noqa: E402
 from .experiments import cluster  # noqa: E402  (imports Dask only when --executor dask asks for it)
-from .experiments.algorithms import BUDGETS  # noqa: E402
+from .experiments.algorithms import BUDGETS, config_classes  # noqa: E402
 from .experiments.table import *  # noqa: E402,F401,F403  (the sweep's names, for ``from tinyoraac import table``)
 from .experiments.table import ROWS, SweepConfig, collect, markdown, run, write_figures  # noqa: E402
 from .lib import cli  # noqa: E402
@@ -76,7 +74,7 @@ def setup(argv=None) -> tuple:
         raise cli.UsageError("--address and --scheduler-file are for --executor dask")
     out = Path(a.out).resolve() if a.executor == "dask" else Path(a.out)  # Dask workers write there: not relative
     with cli.usage():
-        agent = cli.settings(a.agent, (oraac.Config, wcpg.Config, bear.Config),
+        agent = cli.settings(a.agent, config_classes(),
                              what="a field of oraac.Config (or of the row's algorithm)")
         cfg = SweepConfig(**cli.given(a, SweepConfig, OPTIONS), agent=agent, out=str(out))
         jobs = cfg.jobs()

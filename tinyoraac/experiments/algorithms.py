@@ -38,6 +38,18 @@ def register(name: str, label: str, agent: Agent | None, config: Callable | None
     ALGORITHMS[name] = Algorithm(label, agent, config)
 
 
+def config_class(name: str) -> type:
+    """The agent Config whose fields ``--set KEY=VALUE`` may give to algorithm ``name``: its agent's own (O-RAAC's
+    for the behaviour, which trains nothing, and for a name that is not registered: the run's check names it)."""
+    algorithm = ALGORITHMS.get(name)
+    return algorithm.agent.Config if algorithm and algorithm.agent else oraac.Config
+
+
+def config_classes() -> tuple:
+    """Every registered algorithm's agent Config, once each, O-RAAC's first (a sweep's ``--agent`` takes any field)."""
+    return tuple(dict.fromkeys([oraac.Config] + [config_class(n) for n in ALGORITHMS]))
+
+
 def _settings(cfg, first: dict, last: dict) -> dict:
     """A run's agent settings: its preset's budget and sizes, seed, steps and evaluation period, then ``first``,
     the run's own overrides (``cfg.agent``), then ``last`` (what the algorithm fixes)."""
