@@ -18,11 +18,13 @@ $(STAMP): pyproject.toml
 car: $(STAMP)            ## the main job: Table 2 on the car (about 5½ minutes)
 	$(ONE_THREAD) $(PY) -m tinyoraac.car $(ARGS)
 
-test: $(STAMP)           ## the test suite, as CI runs it
-	$(ONE_THREAD) $(PY) -m pytest -q $(ARGS)
+JOBS   ?= 2
+
+test: $(STAMP)           ## the test suite, as CI runs it: JOBS test processes (one BLAS thread each)
+	$(ONE_THREAD) $(PY) -m pytest -q -n $(JOBS) --dist worksteal $(ARGS)
 
 test-full: $(STAMP)      ## also the full-size studies marked slow
-	$(ONE_THREAD) TINYORAAC_FULL=1 $(PY) -m pytest -q $(ARGS)
+	$(ONE_THREAD) TINYORAAC_FULL=1 $(PY) -m pytest -q -n $(JOBS) --dist worksteal $(ARGS)
 
 bench: $(STAMP)          ## speed figures (prints thread counts it used)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b $(ARGS) || exit 1; done

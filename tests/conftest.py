@@ -20,3 +20,13 @@ def _private_cache(tmp_path_factory, monkeypatch):
 def full_size() -> bool:
     """True when the slow, full-size versions of the studies should run (``make test-full``)."""
     return os.environ.get("TINYORAAC_FULL") == "1"
+
+
+def pytest_collection_modifyitems(config, items):
+    """The tests marked ``long(seconds)`` run first, the longest first: with ``make test``'s two test processes
+    (pytest-xdist, ``--dist worksteal``: an idle process takes tests queued behind a long one) the longest then
+    starts at once instead of being the last thing one process does."""
+    def seconds(item):
+        mark = item.get_closest_marker("long")
+        return mark.args[0] if mark and mark.args else (1 if mark else 0)
+    items.sort(key=lambda item: -seconds(item))                  # stable: the others keep their order

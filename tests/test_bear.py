@@ -196,6 +196,7 @@ def test_config_errors_and_the_per_task_kernel():
 
 
 # ------------------------------------------------------------------------------------------ a short offline run
+@pytest.mark.long(40)
 def test_short_offline_run_beats_a_uniform_random_policy():
     ds = data.make("hopper-medium", size=20_000, seed=0, verbose=False)
     cfg = offline.OfflineConfig(dataset="hopper-medium", algo="bear", steps=800, eval_every=200, eval_episodes=10,

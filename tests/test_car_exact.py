@@ -98,6 +98,7 @@ def test_the_saturating_policy_is_a_fixed_point_for_the_mean_too():
     assert set(better) == {0.9, 1.0} and all(0 < g < 8.0 for g in better.values())   # one fine's mean is 5
 
 
+@pytest.mark.long(55)
 def test_cli_prints_both_objectives_and_the_families(capsys):
     car_exact_cli.main([])
     out = capsys.readouterr().out

@@ -108,6 +108,7 @@ def test_the_instructions_state_the_graders_numbers():
 
 
 # ------------------------------------------------------------------------------------------ the behaviour check
+@pytest.mark.long(45)
 def test_behaviour_check_cvar_is_safe_on_both_seeds(tmp_path):
     """The slow check end to end (about 10 s per seed): CVaR_0.1 plays safe on seeds 0 and 1."""
     good = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", CVAR)))["behaviour"]

@@ -16,6 +16,7 @@ NOTEBOOKS = [
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.long(60)
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebook_runs_top_to_bottom(name, tmp_path, monkeypatch):
     monkeypatch.setenv("TINYORAAC_NB_QUICK", "1")

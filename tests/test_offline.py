@@ -53,6 +53,7 @@ def small_hopper():
     return data.make("hopper-medium", size=20_000, seed=0, verbose=False)
 
 
+@pytest.mark.long(50)
 def test_short_offline_run_beats_the_behaviour_cvar(small_hopper, tmp_path):
     behaviour = cvar(data.episode_returns(small_hopper), 0.1)
     cfg = offline.OfflineConfig(dataset="hopper-medium", steps=1500, eval_every=300, eval_episodes=10,

@@ -262,6 +262,7 @@ def _final(algo, seed):
     return evaluate.summary(evaluate.evaluate(car_env.make, online.act_fn(hist), 50, seed=99))
 
 
+@pytest.mark.long(600)   # seconds on a loaded 2-core machine (conftest: the longest start first)
 def test_raac_keeps_the_car_under_the_speed_limit_where_d4pg_drives_through_it(tmp_path):
     """Table 2's split, end to end, on the default run's 3 seeds (``python -m tinyoraac.car``, RAAC and D4PG, each
     algorithm's seeds as one population in a worker of its own): RAAC saturates the speed below 1 on most seeds

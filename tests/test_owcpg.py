@@ -102,6 +102,7 @@ def test_return_distribution_compares_the_gaussian_with_the_rollouts(monkeypatch
 
 
 # ------------------------------------------------------------------------------------------ a short offline run
+@pytest.mark.long(50)
 def test_short_offline_run_beats_a_uniform_random_policy(tmp_path, capsys):
     ds = data.make("hopper-medium", size=20_000, seed=0, verbose=False)
     cfg = offline.OfflineConfig(dataset="hopper-medium", algo="o-wcpg", steps=800, eval_every=200, eval_episodes=10,
