@@ -79,7 +79,7 @@ CASES = {
         (["--population", "-1"], 2, "--population: -1"),
         (["--trace-every", "-1"], 2, "--trace-every: -1"),
         (["--seeds", "-1"], 2, "--seeds: -1"),
-        (["--seeds", "1", "1"], 2, "each seed once"),
+        (["--seeds", "1", "1"], 2, "seeds are numbers ≥ 0, each once"),
         (["--seeds", "x"], 2, "'x'"),
         (["--bogus"], 2, "--bogus"),
         (["--set", "batch_size=abc"], 2, "batch_size=abc"),

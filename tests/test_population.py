@@ -144,7 +144,7 @@ def test_car_jobs_split_the_seeds_into_populations():
     assert car.jobs_of(car.CarConfig()) == [(a, (0, 1, 2)) for a in ("raac", "d4pg", "wcpg")]
     with pytest.raises(TinyOraacError, match="population"):
         car.CarConfig(population=-1).check()
-    with pytest.raises(TinyOraacError, match="each seed once"):
+    with pytest.raises(TinyOraacError, match="seeds are numbers ≥ 0, each once"):
         car.CarConfig(seeds=(1, 1)).check()
 
 

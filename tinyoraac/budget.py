@@ -16,7 +16,7 @@ from pathlib import Path
 from .experiments.budget import *  # noqa: F401,F403  (the study's names, for ``from tinyoraac import budget``)
 from .experiments.budget import ROWS, load, markdown, study
 from .lib import cli
-from .utils import TinyOraacError, write_json
+from .utils import TinyOraacError, check_seeds, write_json
 
 PROG = "python -m tinyoraac.budget"
 BUDGETS = (600, 1200, 1800, 3000, 4500, 6000)
@@ -52,8 +52,10 @@ def check(a: argparse.Namespace) -> Path:
             dataset_spec(name)
         except TinyOraacError as e:
             raise cli.UsageError(f"--datasets {name}: {e}") from None
-    if any(s < 0 for s in a.seeds) or len(set(a.seeds)) != len(a.seeds):
-        raise cli.UsageError(f"--seeds {' '.join(map(str, a.seeds))}: seeds must be ≥ 0, each once")
+    try:
+        check_seeds(a.seeds)
+    except TinyOraacError as e:
+        raise cli.UsageError(f"--seeds {' '.join(map(str, a.seeds))}: {e}") from None
     if any(B < 1 for B in a.budgets):
         raise cli.UsageError(f"--budgets {' '.join(map(str, a.budgets))}: budgets are numbers of gradient steps, "
                              f"each at least 1")

@@ -239,3 +239,12 @@ def check_fields(config, counts=(), domains=None, what: str = "setting") -> None
     for name, (allowed, ok) in (domains or {}).items():
         if not ok(getattr(config, name)):
             raise TinyOraacError(f"the {what} {name} must be {allowed}, got {getattr(config, name)}")
+
+
+def check_seeds(seeds) -> None:
+    """Refuse a list of training seeds unless it has at least one, each a number ≥ 0 given once."""
+    seeds = list(seeds)
+    if not seeds:
+        raise TinyOraacError("give at least one seed")
+    if len(set(seeds)) != len(seeds) or any(int(s) < 0 for s in seeds):
+        raise TinyOraacError(f"seeds are numbers ≥ 0, each once; got {seeds}")

@@ -30,7 +30,7 @@ from ..envs import car as car_env
 from ..lib import process
 from ..metrics import mean_std
 from ..training import evaluate, online, population
-from ..utils import Progress, TinyOraacError, write_json
+from ..utils import Progress, TinyOraacError, check_seeds, write_json
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
 METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
@@ -96,12 +96,7 @@ class CarConfig:
         bad = [a for a in self.algos if a not in online.ALGOS]
         if bad or not self.algos:
             raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(online.ALGOS)}")
-        if not self.seeds:
-            raise TinyOraacError("give at least one seed")
-        if len(set(self.seeds)) != len(self.seeds):
-            raise TinyOraacError(f"each seed once, please: got {list(self.seeds)}")
-        if min(self.seeds) < 0:
-            raise TinyOraacError(f"seeds must be ≥ 0, got {list(self.seeds)}")
+        check_seeds(self.seeds)
         for name in ("env_steps", "eval_episodes", "workers"):
             if getattr(self, name) < 1:
                 raise TinyOraacError(f"{name} must be at least 1, got {getattr(self, name)}")

@@ -24,7 +24,7 @@ from ..envs.mujoco import MAIN_DATASETS  # noqa: F401  (Table 1's datasets: budg
 from ..lib import process
 from ..metrics import mean_std
 from ..training import checkpoint
-from ..utils import TinyOraacError
+from ..utils import TinyOraacError, check_seeds
 from . import offline
 from .algorithms import ALGORITHMS
 
@@ -75,8 +75,7 @@ class SweepConfig:
     def jobs(self) -> list:
         """``(row, OfflineConfig, folder)`` of every run; checks every name and setting (nothing runs)."""
         rows = list(dict.fromkeys(tuple(self.rows) + tuple(distortion_rows(self.distortions))))
-        if len(set(self.seeds)) != len(self.seeds) or any(s < 0 for s in self.seeds):
-            raise TinyOraacError(f"seeds are numbers ≥ 0, each once; got {list(self.seeds)}")
+        check_seeds(self.seeds)
         return make_jobs(self.datasets, rows, self.seeds, Path(self.out), lambdas=self.lambdas or (None,),
                          steps=self.steps, preset=self.preset, eval_every=self.eval_every,
                          eval_episodes=self.eval_episodes, final_episodes=self.final_episodes,
