@@ -86,3 +86,18 @@ def test_quantile_functions_give_each_seed_its_shade_learned_solid_and_empirical
 def test_seed_looks_are_distinct(n):
     looks = plots_car._seed_looks("RAAC", 0, n)
     assert len(looks) == n and len({(tuple(l["color"]), str(l["ls"])) for l in looks}) == n
+
+
+def test_policy_trace_panels_say_what_they_show():
+    v = np.linspace(0.0, 1.6, 9)
+    rows = [{"env_step": t, "policy": list(np.tanh(v - t / 1000)), "total_steps": 34, "risky_steps": 0}
+            for t in (1000, 2000, 3000)]
+    fig = plots_car.policy_trace({"RAAC": {"0": rows, "3": rows}, "D4PG": {"0": rows}}, v, x=1.0)
+    panels = [ax for ax in fig.axes if ax.get_images()]
+    assert [ax.get_title() for ax in panels] == ["RAAC, seed 0\nfinal: 34 time points, 0 risky",
+                                                 "RAAC, seed 3\nfinal: 34 time points, 0 risky",
+                                                 "D4PG, seed 0\nfinal: 34 time points, 0 risky"]
+    assert panels[0].get_ylabel() == "speed v (at x = 1)"
+    assert "brake" in fig.axes[-1].get_ylabel() and "speed limit" in fig._suptitle.get_text()
+    np.testing.assert_allclose(panels[0].get_images()[0].get_array(), np.array([r["policy"] for r in rows]).T)
+    close(fig)

@@ -151,12 +151,13 @@ def quantile_functions(curves: dict, path=None):
 
 def policy_trace(traces: dict, v, x: float = 1.0, speed_limit: float = 1.0, path=None):
     """``traces`` = {algo: {seed: [{"env_step", "policy" (n_v,), "total_steps", "risky_steps"}, ...]}}: per
-    algorithm (row) and seed (column), the policy a(x, v) against training time (colour: −1 brake, +1 throttle),
-    the speed limit dashed; the title gives the greedy episode's final total / risky steps."""
+    algorithm (row) and seed (column), the policy a(x, v) at position x against training time (colour: −1 brake,
+    +1 full throttle), the speed limit dashed; each title gives the greedy episode of the final policy: its time
+    points and how many of them are risky (Table 2's "Total Steps" / "Risky Steps")."""
     names = list(traces)
     n_seeds = max(len(t) for t in traces.values())
-    fig, axes = plt.subplots(len(names), n_seeds, figsize=(2.6 * n_seeds + 1, 2.3 * len(names)), squeeze=False,
-                             sharex=True, sharey=True)
+    fig, axes = plt.subplots(len(names), n_seeds, figsize=(2.6 * n_seeds + 1, 2.5 * len(names) + 0.4),
+                             squeeze=False, sharex=True, sharey=True)
     v = np.asarray(v)
     for i, name in enumerate(names):
         for j in range(n_seeds):
@@ -172,9 +173,12 @@ def policy_trace(traces: dict, v, x: float = 1.0, speed_limit: float = 1.0, path
                            extent=[steps[0] - half, steps[-1] + half, v[0], v[-1]])
             ax.axhline(speed_limit, color="k", ls="--", lw=0.8)
             last = rows[-1]
-            ax.set_title(f"{name} seed {seed}: {last['total_steps']} / {last['risky_steps']}", fontsize=8)
+            ax.set_title(f"{name}, seed {seed}\nfinal: {last['total_steps']} time points, {last['risky_steps']} risky",
+                         fontsize=8)
             if i == len(names) - 1:
                 ax.set_xlabel("environment step")
-        axes[i, 0].set_ylabel(f"v  (a at x = {x:g})")
-    fig.colorbar(im, ax=axes, shrink=0.8, label="action a")
+        axes[i, 0].set_ylabel(f"speed v (at x = {x:g})")
+    fig.colorbar(im, ax=axes, shrink=0.8, label="action a(x, v): −1 brake, +1 full throttle")
+    fig.suptitle(f"The policy a(x = {x:g}, v) during training, one panel per run (dashed: the speed limit)",
+                 fontsize=10)
     return _save(fig, path)
