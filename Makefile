@@ -18,9 +18,10 @@ $(STAMP): pyproject.toml
 car: $(STAMP)            ## the main job: Table 2 on the car (about 5½ minutes)
 	$(ONE_THREAD) $(PY) -m tinyoraac.car $(ARGS)
 
-JOBS   ?= 2
+# test processes (pytest-xdist); 0: the suite in this one process (README, Tests)
+JOBS   ?= 0
 
-test: $(STAMP)           ## the test suite, as CI runs it: JOBS test processes (one BLAS thread each)
+test: $(STAMP)           ## the test suite, as CI runs it (JOBS=2: two test processes, one BLAS thread each)
 	$(ONE_THREAD) $(PY) -m pytest -q -n $(JOBS) --dist worksteal $(ARGS)
 
 test-full: $(STAMP)      ## also the full-size studies marked slow
