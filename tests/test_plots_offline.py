@@ -144,6 +144,23 @@ def test_lambda_ablation_explains_its_error_bars():
     (ax,) = labelled(fig)
     assert "mean ± 1 std over seeds" in ax.get_title()
     assert legend_clear(fig) == ["hopper-medium (1–2 seeds)", "each seed (colour of its dataset)"]
+    assert not [l for l in ax.get_lines() if l.get_linestyle() == "--"]      # no behaviour given: no line
+    close(fig)
+
+
+def test_lambda_ablation_draws_each_datasets_behaviour_in_its_colour():
+    points = {"hopper-medium": {0.1: [1.0, 3.0]}, "halfcheetah-medium": {0.1: [5.0], 0.5: [4.0]}}
+    fig = plots_offline.lambda_ablation(points, reference={"halfcheetah-medium": 7.5})
+    (ax,) = labelled(fig)
+    dashed = [l for l in ax.get_lines() if l.get_linestyle() == "--" and len(l.get_ydata())]
+    assert [(l.get_ydata()[0], l.get_color()) for l in dashed] == [(7.5, "C1")]   # the second dataset's colour
+    assert legend_clear(fig)[-1] == "behaviour policy, dataset estimate (colour of its dataset)"
+    close(fig)
+
+
+def test_learning_curves_of_one_seed_do_not_promise_a_band():
+    fig = plots_offline.learning_curves(fake_runs(seeds=(0,)))
+    assert "one seed per curve" in fig._suptitle.get_text() and "std" not in fig._suptitle.get_text()
     close(fig)
 
 
@@ -171,13 +188,21 @@ def test_write_figures_names_and_separates_the_lambda_rows(tmp_path, monkeypatch
     assert [p.name for p in paths] == ["offline_learning_curves.png", "offline_lambda_ablation.png"]
     assert all(p.exists() for p in paths)
     drawn = {}
-    monkeypatch.setattr(plots_offline, "lambda_ablation", lambda series, path, title: drawn.update(
-        series=series, title=title))
+    monkeypatch.setattr(plots_offline, "lambda_ablation", lambda series, path, title, reference: drawn.update(
+        series=series, title=title, reference=reference))
     table.write_figures(jobs, tmp_path / "figs")
     # one series per (row, dataset): O-D4PG's λ runs are not mixed into O-RAAC's
     assert drawn["series"] == {"hopper-medium O-RAAC_0.1": {0.1: [0.1, 0.1], 0.25: [0.25, 0.25]},
                                "hopper-medium O-D4PG": {0.1: [10.1, 10.1], 0.25: [10.25, 10.25]}}
     assert "O-RAAC_0.1, O-D4PG" in drawn["title"]
+    assert drawn["reference"] == {}                   # no Behavior row among the jobs: no reference line
+    behaviour = table.make_jobs(["hopper-medium"], ["Behavior"], 2, tmp_path)
+    for row, cfg, folder in behaviour:
+        folder.mkdir(parents=True, exist_ok=True)
+        res = dict(runs["Behavior"][cfg.seed], selected={"cvar_0.1": 1.0 + 2 * cfg.seed, "mean": 0.0})
+        (folder / "results.json").write_text(json.dumps(res, default=lambda a: np.asarray(a).tolist()))
+    table.write_figures(jobs + behaviour, tmp_path / "figs")
+    assert drawn["reference"] == {"hopper-medium O-RAAC_0.1": 2.0, "hopper-medium O-D4PG": 2.0}  # mean of 1, 3
 
 
 def test_make_figures_reads_a_sweep_and_writes_only_its_output(tmp_path):

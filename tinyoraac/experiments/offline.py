@@ -73,8 +73,10 @@ class OfflineConfig:
     def default_lam(self) -> float:
         """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25.
 
-        On the trade-off design's halfcheetah-medium λ = 0.5 lets the actor leave the data (the cheetah stands
-        still; docs/datasets.md), so 0.5 applies to the paper-penalty data only."""
+        The trade-off datasets all take 0.25, a recipe fixed before their results; the paper's 0.5 applies to the
+        paper-penalty halfcheetah-medium only. The README's "λ ablation on the trade-off data" measures the choice:
+        on halfcheetah-medium λ = 0.5's final checkpoints fall below the behaviour (final CVaR_0.1 −27 against 74
+        at 0.25 and the behaviour's 134), and λ = 0.05 is the best on both datasets measured."""
         return 0.5 if self.dataset == "halfcheetah-medium-paper" else 0.25
 
     def resolved(self) -> dict:

@@ -259,9 +259,12 @@ def write_figures(jobs: list, out: Path, runs: dict | None = None, prefix: str =
     if points:                           # a series per dataset (and per row, when several rows have λ runs)
         rows = list(dict.fromkeys(row for row, _ in points))
         series = {name + (f" {row}" if len(rows) > 1 else ""): v for (row, name), v in points.items()}
+        behaviour = {key: mean_std([r["selected"]["cvar_0.1"] for r in runs[name][plots_offline.BEHAVIOUR]])["mean"]
+                     for key, (_, name) in zip(series, points) if plots_offline.BEHAVIOUR in runs.get(name, {})}
         paths.append(Path(out) / f"{prefix}lambda_ablation.png")
         close(plots_offline.lambda_ablation(series, paths[-1], title=f"{', '.join(rows)}: CVaR$_{{0.1}}$ of the "
-                                            f"selected policy ({jobs[0][1].final_episodes} episodes) against λ"))
+                                            f"selected policy ({jobs[0][1].final_episodes} episodes) against λ",
+                                            reference=behaviour))
     return paths
 
 

@@ -85,7 +85,10 @@ def learning_curves(runs: dict, path=None):
     for r in range(len(names)):
         axes[r, 0].set_ylabel(f"CVaR$_{{0.1}}$ of {ep}")
         axes[r, 1].set_ylabel(f"mean of {ep}")
-    fig.suptitle("Evaluations during training: line = mean over seeds, band = ±1 std over seeds", fontsize=11)
+    n_max = max((max(n) for n in counts.values()), default=1)
+    fig.suptitle("Evaluations during training: " + ("one seed per curve" if n_max == 1 else
+                 "line = mean over seeds, band = ±1 std over seeds" + (" (none for one seed)" if min(
+                     min(n) for n in counts.values()) == 1 else "")), fontsize=11)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))         # room for the suptitle
     labels = [f"{row} ({_seeds(counts[row])})" if row in counts else "behaviour policy (dataset estimate)"
               for row in handles]
@@ -173,10 +176,15 @@ def risk_histograms(runs: dict, rows=("O-RAAC_0.1", "O-D4PG"), path=None):
     return _save(fig, path)
 
 
-def lambda_ablation(points: dict, path=None, title: str = "CVaR$_{0.1}$ of the selected policy against λ"):
-    """``points = {dataset: {λ: [CVaR_0.1 per seed]}}``: CVaR_0.1 (mean ± std over seeds, and each seed) against λ."""
+def lambda_ablation(points: dict, path=None, title: str = "CVaR$_{0.1}$ of the selected policy against λ",
+                    reference: dict | None = None):
+    """``points = {dataset: {λ: [CVaR_0.1 per seed]}}``: CVaR_0.1 (mean ± std over seeds, and each seed) against λ;
+    ``reference = {dataset: CVaR_0.1}``, the behaviour policy's, as a dashed line in the dataset's colour."""
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    reference = reference or {}
     for i, (name, by_lam) in enumerate(points.items()):
+        if name in reference:
+            ax.axhline(reference[name], color=f"C{i}", ls="--", lw=1.0, alpha=0.8)
         lams = sorted(by_lam)
         m = [np.mean(by_lam[l]) for l in lams]
         sd = [np.std(by_lam[l]) for l in lams]
@@ -194,7 +202,11 @@ def lambda_ablation(points: dict, path=None, title: str = "CVaR$_{0.1}$ of the s
     fig.tight_layout()
     handles, labels = ax.get_legend_handles_labels()
     handles.append(ax.scatter([], [], s=12, color="gray", alpha=0.5))
-    _legend_below(fig, handles, labels + ["each seed (colour of its dataset)"], ncol=2)
+    labels = labels + ["each seed (colour of its dataset)"]
+    if any(name in reference for name in points):
+        handles += ax.plot([], [], color="gray", ls="--", lw=1.0)
+        labels.append("behaviour policy, dataset estimate (colour of its dataset)")
+    _legend_below(fig, handles, labels, ncol=2)
     return _save(fig, path)
 
 
