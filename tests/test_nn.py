@@ -176,3 +176,17 @@ def test_load_of_a_truncated_file_names_the_problem(tmp_path):
 def test_check_finite_names_the_leaf():
     with pytest.raises(FloatingPointError, match="critic/1/W"):
         nn.check_finite({"critic": [{"W": np.zeros(2)}, {"W": np.array([0.0, np.nan])}]}, "after step 3")
+
+
+def test_tanh_has_autograds_gradient_bit_for_bit_and_no_overflow_warning():
+    import warnings
+    x = np.concatenate([np.random.default_rng(0).normal(0, 3, 200), [-60.0, 50.0, 100.0]]).astype(np.float32)
+    w = np.random.default_rng(1).normal(size=x.shape).astype(np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                       # autograd's own tanh warns at |x| > 44
+        ours = grad(lambda x: nn.anp.sum(nn.tanh(x) * w))(x)
+    with np.errstate(over="ignore"):
+        theirs = grad(lambda x: nn.anp.sum(nn.anp.tanh(x) * w))(x)
+    np.testing.assert_array_equal(ours, theirs)
+    assert ours.dtype == np.float32 and np.all(ours[-3:] == 0) and np.all(ours[:-3] != 0)
+    np.testing.assert_array_equal(nn.tanh(x), np.tanh(x))

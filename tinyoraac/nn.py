@@ -100,6 +100,23 @@ def relu(x):
 defvjp(relu, lambda ans, x: lambda g: g * (ans > 0))
 
 
+@primitive
+def tanh(x):
+    """np.tanh, whose gradient is autograd's own g / cosh(x)² (the same numbers), without its overflow warning:
+    cosh² overflows to inf for |x| > 44 in float32, and g / inf = 0 is the right limit of a saturated tanh."""
+    return np.tanh(x)
+
+
+def _tanh_vjp(ans, x):
+    def vjp(g):
+        with np.errstate(over="ignore"):
+            return g / np.cosh(x) ** 2
+    return vjp
+
+
+defvjp(tanh, _tanh_vjp)
+
+
 def linear(layer: dict, x, activate: bool = False):
     """The dense layer ``{"W": (n_in, n_out), "b": (n_out,)}`` on x (..., n_in) -> (..., n_out): relu?(x @ W + b).
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import autograd.numpy as anp
 import numpy as np
 
-from .nn import F32, init_mlp, mean, mlp
+from .nn import F32, init_mlp, mean, mlp, tanh
 
 LOG_STD_MIN, LOG_STD_MAX = -4.0, 15.0  # BCQ's clamp of log σ
 PRIOR_CLIP = 0.5                       # BCQ's clip of z ~ N(0, I) when decoding from the prior
@@ -42,7 +42,7 @@ def encode(params: dict, s, a):
 def decode(params: dict, s, z, low, high):
     """D_φ2(s, z) -> b (B, A) inside [low, high] by a scaled tanh."""
     centre, half = (high + low) * F32(0.5), (high - low) * F32(0.5)  # (A,)
-    return centre + half * anp.tanh(mlp(params["dec"], anp.concatenate([s, z], axis=-1)))
+    return centre + half * tanh(mlp(params["dec"], anp.concatenate([s, z], axis=-1)))
 
 
 def vae_loss(params: dict, s, a, eps, low, high):

@@ -33,7 +33,7 @@ import autograd.numpy as anp
 import numpy as np
 
 from ..agent import Agent, AgentConfig, TrainState, at_least_one, new_state, observe, step
-from ..nn import F32, init_mlp, mean, mlp, polyak
+from ..nn import F32, init_mlp, mean, mlp, polyak, tanh
 from ..training import loop
 from ..utils import TinyOraacError, as_generator
 from ..vae import PRIOR_CLIP, init_vae, latent_dim, vae_loss
@@ -112,7 +112,7 @@ def gaussian_actor(params, s, log_std_min: float, log_std_max: float):
 
 def squash(u, low, high):
     """a = centre + half·tanh(u): raw (pre-tanh) actions u (..., A) into [low, high] (as the VAE's decoder)."""
-    return (high + low) * F32(0.5) + (high - low) * F32(0.5) * anp.tanh(u)
+    return (high + low) * F32(0.5) + (high - low) * F32(0.5) * tanh(u)
 
 
 def kernel_matrix(x, y, kind: str, sigma: float):

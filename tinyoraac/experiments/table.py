@@ -244,8 +244,7 @@ def load_runs(jobs: list) -> dict:
 def write_figures(jobs: list, out: Path, runs: dict | None = None, prefix: str = "") -> list:
     """learning_curves.png, risk_histograms.png (medium_hist) and, for a λ sweep, lambda_ablation.png in ``out``,
     each name after ``prefix``; ``runs``: the finished runs to draw (default ``load_runs(jobs)``)."""
-    from ..plots import offline as plots_offline  # matplotlib only when figures are asked for
-    from ..plots.common import close
+    from ..plots import close, offline as plots_offline  # matplotlib only when figures are asked for
     runs, paths = load_runs(jobs) if runs is None else runs, [Path(out) / f"{prefix}learning_curves.png"]
     close(plots_offline.learning_curves(runs, paths[0]))
     if any(r in rows for rows in runs.values() for r in ("O-RAAC_0.1", "O-D4PG")):
