@@ -141,6 +141,21 @@ def test_minari_export_round_trips_and_recovers_the_stochastic_env(ds, tmp_path)
         export.to_minari(ds, tmp_path)
 
 
+def test_minari_export_over_an_existing_dataset_is_refused_before_the_data_is_made(ds, tmp_path, capsys,
+                                                                                     monkeypatch):
+    pytest.importorskip("minari")
+    size = len(ds["rewards"])
+    assert export.dataset_id("hopper-medium", "hopper", size, 3) == export.minari_id(ds)   # known before making it
+    export.to_minari(ds, tmp_path)
+    monkeypatch.setattr(cli, "load", lambda *a, **k: pytest.fail("the dataset was loaded or made"))
+    argv = ["export", "hopper-medium", "--format", "minari", "--out", str(tmp_path), "--data-size", str(size), "--data-seed", "3"]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "already exists" in err and export.minari_id(ds) in err and "Traceback" not in err
+    assert export.existing_minari(export.minari_id(ds), tmp_path) is not None
+    assert export.existing_minari(export.dataset_id("hopper-expert", "hopper", size, 3), tmp_path) is None
+
+
 def test_export_command(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("TINYORAAC_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "h.hdf5"

@@ -106,8 +106,12 @@ def _export_out(name: str, fmt: str, out, opts: DataOptions) -> Path:
     if fmt == "d4rl":
         default = Path(dataset_path(name, opts.data_size, opts.data_seed).stem + ".hdf5")
         return cli.check_file_out(out or default)
-    root = out or os.environ.get("MINARI_DATASETS_PATH") or Path.home() / ".minari" / "datasets"
-    return cli.check_out(root)
+    root = cli.check_out(out or os.environ.get("MINARI_DATASETS_PATH") or Path.home() / ".minari" / "datasets")
+    dataset_id = export.dataset_id(name, DATASETS[name].env, opts.data_size, opts.data_seed)
+    folder = export.existing_minari(dataset_id, root)
+    if folder is not None:                           # said now, not after the dataset is made
+        raise cli.UsageError(export.exists_message(dataset_id, folder))
+    return root
 
 
 def _run(a: argparse.Namespace, opts: DataOptions, names: list[str], out: Path | None) -> None:

@@ -27,6 +27,7 @@ spec, so ``minari.load_dataset(id).recover_environment()`` gives the stochastic 
 """
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import json
 import os
@@ -48,8 +49,41 @@ VERSION = importlib.metadata.version("tinyoraac")
 def minari_id(ds: dict) -> str:
     """``tinyoraac/hopper/medium-v0``; ``-paper`` for the paper's penalties, ``-n{size}-s{seed}`` off the defaults."""
     m = ds["metadata"]
-    stem = dataset_path(m["name"], m.get("size", DEFAULT_SIZE), m.get("seed", 0)).stem   # the cache file's name
-    return f"tinyoraac/{m['env']}/{stem.removeprefix(m['env'] + '-')}-v0"
+    return dataset_id(m["name"], m["env"], m.get("size", DEFAULT_SIZE), m.get("seed", 0))
+
+
+def dataset_id(name: str, env: str, size: int = DEFAULT_SIZE, seed: int = 0) -> str:
+    """The Minari id of dataset ``name`` (of environment ``env``) at ``size`` and ``seed``, before it is made."""
+    stem = dataset_path(name, size, seed).stem                                        # the cache file's name
+    return f"tinyoraac/{env}/{stem.removeprefix(env + '-')}-v0"
+
+
+@contextlib.contextmanager
+def _minari_root(root=None):
+    """Minari's datasets folder is ``MINARI_DATASETS_PATH``: ``root`` (if given) within the block."""
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    if root is not None:
+        os.environ["MINARI_DATASETS_PATH"] = str(Path(root).expanduser().resolve())
+    try:
+        yield
+    finally:
+        if root is not None:
+            if old is None:
+                os.environ.pop("MINARI_DATASETS_PATH", None)
+            else:
+                os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def existing_minari(dataset_id: str, root=None) -> Path | None:
+    """The folder of Minari dataset ``dataset_id`` under ``root`` (default: Minari's) if it exists, else None."""
+    import minari
+    with _minari_root(root):
+        folder = Path(minari.storage.get_dataset_path(dataset_id))
+    return folder if folder.exists() else None
+
+
+def exists_message(dataset_id: str, folder: Path) -> str:
+    return f"a Minari dataset {dataset_id} already exists in {folder}: delete that folder or pass another --out"
 
 
 def to_d4rl(ds: dict, path) -> Path:
@@ -92,14 +126,10 @@ def to_minari(ds: dict, root=None) -> Path:
         raise TinyOraacError("writing a Minari dataset needs minari: pip install 'tinyoraac[minari]'") from e
     _h5py()
     dataset_id = minari_id(ds)
-    old = os.environ.get("MINARI_DATASETS_PATH")
-    if root is not None:
-        os.environ["MINARI_DATASETS_PATH"] = str(Path(root).expanduser().resolve())
-    try:
+    with _minari_root(root):
         folder = Path(minari.storage.get_dataset_path(dataset_id))
         if folder.exists():
-            raise TinyOraacError(f"a Minari dataset {dataset_id} already exists in {folder}: delete that folder "
-                                 f"or pass another --out")
+            raise TinyOraacError(exists_message(dataset_id, folder))
         try:
             m = ds["metadata"]
             with warnings.catch_warnings():   # Minari's advice to give a code link and an e-mail address
@@ -114,10 +144,4 @@ def to_minari(ds: dict, root=None) -> Path:
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)   # no half-written dataset
             raise
-    finally:
-        if root is not None:
-            if old is None:
-                os.environ.pop("MINARI_DATASETS_PATH", None)
-            else:
-                os.environ["MINARI_DATASETS_PATH"] = old
     return folder
