@@ -30,7 +30,7 @@ from ..envs import car as car_env
 from ..lib import process
 from ..metrics import mean_std
 from ..training import evaluate, online, population
-from ..utils import Progress, TinyOraacError, check_seeds, write_json
+from ..utils import NONNEGATIVE, Progress, TinyOraacError, check_fields, check_seeds, write_json
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
 METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
@@ -97,20 +97,16 @@ class CarConfig:
         if bad or not self.algos:
             raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(online.ALGOS)}")
         check_seeds(self.seeds)
-        for name in ("env_steps", "eval_episodes", "workers"):
-            if getattr(self, name) < 1:
-                raise TinyOraacError(f"{name} must be at least 1, got {getattr(self, name)}")
-        for name, zero in (("population", "all seeds of an algorithm"), ("checkpoint_every", "never"),
-                           ("trace_every", "never")):
-            if getattr(self, name) < 0:
-                raise TinyOraacError(f"{name} must be ≥ 0 (0: {zero}), got {getattr(self, name)}")
+        check_fields(self, counts=("env_steps", "eval_episodes", "workers"), what="car setting",
+                     domains={name: (f"≥ 0 (0: {zero})", NONNEGATIVE[1]) for name, zero in (
+                         ("population", "all seeds of an algorithm"), ("checkpoint_every", "never"),
+                         ("trace_every", "never"))})
         if not 0 <= self.warmup < self.env_steps:
             raise TinyOraacError(f"need 0 ≤ warmup < env_steps (--warmup below --steps), got warmup={self.warmup}, "
                                  f"env_steps={self.env_steps}")
         self.run_config(self.algos[0], self.seeds[0])  # OnlineConfig checks the online fields
 
 
-# The OnlineConfig fields checked here beyond its own checks: counts ≥ 1, rates and levels in their domains.
 def trace(act) -> dict:
     """How a policy looks during training (``--trace-every``): a(x = 1, v) on ``TRACE_V`` and one greedy episode
     from rest (the dynamics are deterministic, so its steps and risky steps are the policy's; Table 2's counts)."""
