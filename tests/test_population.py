@@ -161,3 +161,21 @@ def test_the_car_experiment_gives_the_same_table_with_and_without_populations(tm
         np.testing.assert_array_equal(r["quantiles"], q["quantiles"])
         np.testing.assert_array_equal(r["actions"], q["actions"])
     assert not np.array_equal(together["runs"][0]["actions"][:5], together["runs"][1]["actions"][:5])
+
+
+def test_final_agent_restores_the_policy_the_car_experiment_evaluated(tmp_path):
+    from tinyoraac.envs import car as car_env
+    from tinyoraac.training import evaluate
+    cfg = car.CarConfig(algos=("raac",), seeds=(0, 1), env_steps=400, warmup=200, eval_episodes=5, workers=1,
+                        checkpoint_every=200, out=str(tmp_path), online={"actor_delay": 50})
+    with pytest.raises(TinyOraacError, match="no checkpoint of RAAC seed 0"):
+        car.final_agent(cfg, "raac", 0)                                # nothing trained yet: said, not a fresh agent
+    res = car.run(cfg, progress=False)
+    for r in res["runs"]:
+        rc, agent, st = car.final_agent(cfg, "raac", r["seed"])
+        assert st.step == r["per_seed"]["updates"]
+        out = evaluate.evaluate(car_env.make, lambda s: agent.act(st, s), cfg.eval_episodes, record=True,
+                                seed=1_000_000 + 10_000 * r["seed"], gamma=rc.gamma)   # as car.run evaluated it
+        L = int(out["lengths"][0])                                     # the dynamics are deterministic: one path
+        np.testing.assert_array_equal(out["actions"][0, :L], r["actions"])
+        np.testing.assert_array_equal(out["returns"], r["returns"])

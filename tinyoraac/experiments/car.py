@@ -29,7 +29,7 @@ from .. import distortions
 from ..envs import car as car_env
 from ..lib import process
 from ..metrics import mean_std
-from ..training import evaluate, online, population
+from ..training import checkpoint, evaluate, online, population
 from ..utils import NONNEGATIVE, Progress, TinyOraacError, check_fields, check_seeds, write_json
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
@@ -120,6 +120,18 @@ def trace(act) -> dict:
 def checkpoint_dir(cfg: CarConfig, algo: str, seed: int) -> Path:
     """Where the run (algo, seed) saves its checkpoint, and ``resume`` looks for it: OUT/checkpoints/ALGO-seedN."""
     return Path(cfg.out) / "checkpoints" / f"{algo}-seed{seed}"
+
+
+def final_agent(cfg: CarConfig, algo: str, seed: int):
+    """``(run config, agent, TrainState)`` of the final policy of run (algo, seed), restored from the checkpoint
+    that ``run`` saved in ``checkpoint_dir`` (``checkpoint_every`` > 0): for looking at a trained agent again."""
+    rc, folder = cfg.run_config(algo, seed), checkpoint_dir(cfg, algo, seed)
+    if not checkpoint.exists(folder):
+        raise TinyOraacError(f"no checkpoint of {NAMES.get(algo, algo)} seed {seed} in {folder}: train it first "
+                             f"(car.run with checkpoint_every > 0 and out={cfg.out!r})")
+    r = online.Run(rc, car_env.make, S_MEAN, S_STD, progress=False, resume=True, checkpoint_dir=folder,
+                   prefix=drive_to_random_speed)
+    return rc, r.agent, r.state
 
 
 def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[dict]:
