@@ -1,7 +1,8 @@
 """Nothing lost, nothing silent: faults injected on purpose.
 
 Part 1 — interruptions: SIGKILL at a random step, then ``--resume``, ends with the same parameters as an
-uninterrupted run; Ctrl-C saves and says how to resume; a killed writer never leaves a half-written file.
+uninterrupted run; Ctrl-C saves and says how to resume (in a sweep, Part 4: every running job, and no other
+starts); a killed writer never leaves a half-written file.
 Part 2 — divergence: a NaN or inf stops the run naming the network, the step and the last checkpoint.
 Part 3 — THE CATALOGUE of bad inputs (counted in the README): each case gets a clear error that names the
 problem, never a traceback from deep inside NumPy. Here: datasets, distortions, disks, and the ``offline`` and
@@ -400,6 +401,97 @@ def test_killing_the_sweep_stops_its_workers(cache, tmp_path):
     while alive() and time.time() - t0 < 30:
         time.sleep(0.2)
     assert not alive(), "workers kept running after the sweep was killed"
+
+
+# A sweep of three jobs (one seed of three rows) on two workers, so that one waits in the pool's queue; a checkpoint
+# only when a job is interrupted (every 100,000 steps otherwise).
+SWEEP = ["--datasets", "hopper-medium", "--rows", "O-RAAC_0.1", "O-D4PG", "RAAC", "--seeds", "0", "--steps", "150",
+         "--eval-every", "50", "--eval-episodes", "2", "--final-episodes", "2", "--data-size", "20000",
+         "--workers", "2", "--checkpoint-every", "100000", "--no-figures", *TINY_AGENT]
+
+
+def _sweep_cmd(out):
+    return [sys.executable, "-m", "tinyoraac.table", *SWEEP, "--out", str(out)]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted_sweep(cache, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    done = subprocess.run(_sweep_cmd(out), env=_env(cache), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def _training_workers(pid):
+    """The pool workers of process ``pid``, and whether all are inside a training loop (their SIGINT caught: a
+    worker, once set up, ignores it elsewhere)."""
+    workers, training = [], True
+    for kid in _children(pid):
+        try:
+            if b"spawn_main" in Path(f"/proc/{kid}/cmdline").read_bytes():
+                caught = Path(f"/proc/{kid}/status").read_text().split("SigCgt:")[1].split()[0]
+                workers.append(kid)
+                training = training and bool(int(caught, 16) & 1 << (signal.SIGINT - 1))
+        except (OSError, IndexError):
+            continue
+    return workers, training
+
+
+@pytest.mark.skipif(not Path("/proc").exists(), reason="needs /proc to find the workers")
+@pytest.mark.parametrize("whom", ["one worker", "the process group"])
+def test_ctrl_c_stops_the_whole_sweep_which_then_resumes_exactly(cache, uninterrupted_sweep, tmp_path, whom):
+    """SIGINT to one worker of a sweep started in the background (SIGINT ignored, as ``nohup ... &`` does), or to
+    all its processes (a terminal's Ctrl-C): each running job saves a checkpoint and stops (no second SIGINT that
+    would abort it), the queued one never starts, the command exits 130 at once; run again, it ends as if never
+    interrupted."""
+    ignore = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if whom == "one worker" else None
+    proc = subprocess.Popen(_sweep_cmd(tmp_path), env=_env(cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True, preexec_fn=ignore)
+    try:
+        t0, started, workers, training = time.time(), [], [], False
+        while not (len(started) == len(workers) == 2 and training) and proc.poll() is None and time.time() - t0 < 120:
+            time.sleep(0.05)
+            started = sorted(f.parent for f in tmp_path.glob("**/run.json"))  # first: both workers are set up then
+            workers, training = _training_workers(proc.pid)
+        assert len(started) == 2 and training, "the two workers never trained at once"
+        t0 = time.time()
+        if ignore:
+            os.kill(workers[0], signal.SIGINT)
+        else:
+            os.killpg(proc.pid, signal.SIGINT)     # its own session: the main process, its workers, its tracker
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()                            # its workers follow within a second
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert "interrupted: finished runs are kept and stopped ones saved in their checkpoints; run the same command " \
+           "again to continue" in err and time.time() - t0 < 30
+    assert sorted(f.parent for f in tmp_path.glob("**/run.json")) == started, "a job started after the interrupt"
+    assert all(checkpoint.exists(f) and not (f / "results.json").exists() for f in started)
+    again = subprocess.run(_sweep_cmd(tmp_path), env=_env(cache), capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and again.stdout.count("resumed from its checkpoint") == 2, again.stderr
+    done = sorted(f.relative_to(uninterrupted_sweep) for f in uninterrupted_sweep.glob("**/results.json"))
+    assert len(done) == 3 and sorted(f.relative_to(tmp_path) for f in tmp_path.glob("**/results.json")) == done
+    for name in done:
+        a, b = (json.loads((out / name).read_text()) for out in (tmp_path, uninterrupted_sweep))
+        assert a.pop("runtime_s") >= 0 and b.pop("runtime_s") >= 0 and a == b, name
+
+
+def test_a_stopping_pool_starts_no_call_and_one_interrupted_call_stops_it(monkeypatch):
+    import threading
+
+    from tinyoraac.lib import process
+    from tinyoraac.utils import TrainingInterrupted
+    monkeypatch.setattr(process, "_STOP", threading.Event())   # as in a worker of a process.Pool
+
+    def interrupted():
+        raise TrainingInterrupted(7)
+    assert process.unless_stopped(sum, [1, 2]) == 3 and not process._STOP.is_set()
+    with pytest.raises(TrainingInterrupted):
+        process.unless_stopped(interrupted)
+    assert process._STOP.is_set()
+    with pytest.raises(KeyboardInterrupt, match="not started"):
+        process.unless_stopped(pytest.fail, "a call started after the pool was stopped")
 
 
 def test_behaviour_training_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import json
-import multiprocessing
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -198,7 +196,7 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
     Every run saves a checkpoint every ``checkpoint_every`` steps, from which a run stopped with its worker
     continues (bit for bit the uninterrupted run) when the sweep, or the executor, runs it again. With
     ``population`` the seeds of a (dataset, row) train as one population (``populations``; the same numbers and
-    files), else each run alone."""
+    files), else each run alone. Ctrl-C or one job interrupted stops all local jobs as one run (``process.Pool``)."""
     todo = [(cfg, folder, checkpoint_every) for _, cfg, folder in jobs if not is_done(folder, cfg)]
     units = populations(todo, workers) if population else [[job] for job in todo]
     where = f"{workers} worker(s)" if executor is None else getattr(executor, "description", "the given executor")
@@ -210,13 +208,15 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
             log(f"[{i + 1}/{len(todo)}] {_run_unit(job)}")
     elif todo:
         process.one_blas_thread(force=True)  # inherited by the spawned workers before they import NumPy
-        own = executor is None
-        ex = executor or cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                                initializer=process.start_worker, initargs=(os.getpid(),))
+        own, ex = executor is None, executor or process.Pool(workers)
         try:
             futures = [ex.submit(_run_unit, job) for job in todo]
             for i, f in enumerate(cf.as_completed(futures)):
                 log(f"[{i + 1}/{len(todo)}] {f.result()}")
+        except KeyboardInterrupt:  # Ctrl-C here, or a job interrupted: in the pool, all save and stop, none starts
+            if own:
+                ex.stop()
+            raise
         finally:
             if own:
                 ex.shutdown(cancel_futures=True)

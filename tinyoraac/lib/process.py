@@ -5,7 +5,10 @@ NumPy-free, so that it runs before NumPy is imported (BLAS reads its thread vari
 """
 from __future__ import annotations
 
+import concurrent.futures as cf
+import multiprocessing
 import os
+import signal
 import sys
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -47,16 +50,97 @@ def start() -> None:
     keep_freed_memory()
 
 
-def start_worker(parent: int) -> None:
+_STOP = _CAUGHT = None  # in a pool's worker (``start_worker``): the pool's stop event, the wake-up pipe's end
+
+
+def start_worker(parent: int, stop=None) -> None:
     """Initializer of a pool's worker process: glibc keeps freed memory, and the worker exits when the process that
-    started it (pid ``parent``) is gone (killed or closed), instead of running on."""
+    started it (pid ``parent``) is gone (killed or closed), instead of running on.
+
+    ``stop`` (a ``multiprocessing`` Event of the pool's context) stops the pool as Ctrl-C stops one run: once it is
+    set, the call running here is sent one SIGINT (it finishes its step, saves its checkpoint and raises
+    ``TrainingInterrupted``) and no further call starts (``unless_stopped``)."""
     import threading
     import time
 
+    global _STOP, _CAUGHT
     keep_freed_memory()
+    if stop is not None:
+        # Only a training loop's own handler (utils.interrupt_between_steps) takes SIGINT here: elsewhere (idle,
+        # evaluating) a KeyboardInterrupt would kill the worker, and the broken pool would then terminate the
+        # others in the middle of their checkpoints. The sweep's Ctrl-C reaches them through ``stop``.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # Every signal a handler catches also writes its number here: how the watch thread knows that a SIGINT
+        # already reached the loop (a second one would abort its checkpoint).
+        _CAUGHT, write = os.pipe()
+        for fd in _CAUGHT, write:
+            os.set_blocking(fd, False)
+        signal.set_wakeup_fd(write)
+        _STOP = stop
 
     def watch():
+        told = False  # whether the running call's training loop has had a SIGINT (the user's, or this thread's)
         while os.getppid() == parent:
-            time.sleep(1.0)
+            if stop is None:
+                time.sleep(1.0)
+                continue
+            if not stop.wait(1.0):         # wakes at once when the event is set
+                continue
+            told = told or _got_sigint(_CAUGHT)
+            if not told and _in_training_loop():
+                os.kill(os.getpid(), signal.SIGINT)
+                told = True
+            time.sleep(0.1)
         os._exit(1)
     threading.Thread(target=watch, daemon=True).start()
+
+
+def _got_sigint(fd: int) -> bool:
+    """Whether the wake-up pipe ``fd`` holds a SIGINT (read empty)."""
+    got = False
+    while True:
+        try:
+            got = signal.SIGINT in os.read(fd, 512) or got
+        except BlockingIOError:
+            return got
+
+
+def _in_training_loop() -> bool:
+    """Whether a training loop's SIGINT handler is installed (the worker ignores SIGINT elsewhere)."""
+    handler = signal.getsignal(signal.SIGINT)
+    return callable(handler) and handler is not signal.default_int_handler
+
+
+def unless_stopped(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a pool worker, unless the pool is stopping: then KeyboardInterrupt before any
+    work. A call interrupted (KeyboardInterrupt, e.g. ``TrainingInterrupted``) stops the pool: the others save, stop."""
+    if _STOP is not None and _STOP.is_set():
+        raise KeyboardInterrupt("not started: the sweep is stopping")
+    if _CAUGHT is not None:
+        _got_sigint(_CAUGHT)  # forget a SIGINT an earlier call got too late to stop (in its last step)
+    try:
+        return fn(*args, **kwargs)
+    except KeyboardInterrupt:
+        if _STOP is not None:
+            _STOP.set()  # before the pool hears of it, so that this worker starts nothing more
+        raise
+
+
+class Pool(cf.ProcessPoolExecutor):
+    """A pool of ``workers`` spawned worker processes (``start_worker``) that stops as one run stops on Ctrl-C:
+    after ``stop()``, or once one of its calls is interrupted (KeyboardInterrupt), every running call finishes its
+    training step, saves its checkpoint and stops, and no other starts."""
+
+    def __init__(self, workers: int):
+        spawn = multiprocessing.get_context("spawn")
+        self.stopping, self.futures = spawn.Event(), []
+        super().__init__(workers, mp_context=spawn, initializer=start_worker, initargs=(os.getpid(), self.stopping))
+
+    def submit(self, fn, /, *args, **kwargs) -> cf.Future:
+        self.futures.append(super().submit(unless_stopped, fn, *args, **kwargs))
+        return self.futures[-1]
+
+    def stop(self) -> None:
+        """Stop every call and wait for the running ones (the pool has queued a few more: they stop at once)."""
+        self.stopping.set()
+        cf.wait([f for f in self.futures if not f.cancel()])
