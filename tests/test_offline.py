@@ -225,3 +225,17 @@ def test_the_shipped_summary_holds_table_1_and_a_sweep_of_ones_own_takes_its_pla
     cells, source = results.table1(["hopper-medium"], tmp_path / "mine")
     assert source == f"the runs finished in {tmp_path / 'mine'}"
     assert cells["hopper-medium"]["Behavior"]["summary"]["mean"]["mean"] == 2.0
+
+
+def test_a_report_of_another_selection_says_which_report_it_replaces(tmp_path, capsys, monkeypatch):
+    from tinyoraac import table as table_cli
+    monkeypatch.setenv("TINYORAAC_CACHE", str(tmp_path / "cache"))
+    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--out", str(tmp_path / "t")]
+    assert table_cli.main(base + ["--rows", "O-D4PG"]) == 0
+    assert "note:" not in capsys.readouterr().out                     # nothing there before
+    assert table_cli.main(base + ["--rows", "O-D4PG", "--workers", "1"]) == 0
+    assert "note:" not in capsys.readouterr().out                     # the same runs, however run
+    assert table_cli.main(base + ["--rows", "VAE"]) == 0
+    out = capsys.readouterr().out
+    assert "note: these replace the report of `python -m tinyoraac.table" in out and "--rows O-D4PG" in out
+    assert json.loads((tmp_path / "t" / "table.json").read_text())["config"]["rows"] == ["VAE"]

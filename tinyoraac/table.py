@@ -22,6 +22,7 @@ if __name__ == "__main__":
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -108,13 +109,30 @@ def _main(argv=None) -> int:
     text = markdown(table)
     print(text)
     out = Path(cfg.out)
-    atomic_write(out / "table.md", lambda tmp: Path(tmp).write_text(text))
     command = " ".join([PROG, *(argv if argv is not None else sys.argv[1:])])
+    replaced = _report_of_another_selection(out / "table.json", dataclasses.asdict(cfg))
+    atomic_write(out / "table.md", lambda tmp: Path(tmp).write_text(text))
     write_json(out / "table.json", {"command": command, "config": dataclasses.asdict(cfg),
                                     "datasets": {k: {"algorithms": v} for k, v in table.items()}})
     figures = write_figures(jobs, out) if not a.no_figures else []
     print(f"wrote {out}/table.md, {out}/table.json" + "".join(f", {p.name}" for p in figures))
+    if replaced:   # the report of each selection is its own; the runs behind the old one are all still there
+        print(f"note: these replace the report of `{replaced}` (another selection of runs); that command with "
+              f"--report-only remakes it from its runs, which are untouched")
     return 0
+
+
+HOW = ("workers", "checkpoint_every", "population", "out")   # how a sweep runs, not which runs it reports
+
+
+def _report_of_another_selection(path: Path, config: dict) -> str | None:
+    """The command of the report at ``path`` if it was made for another selection of runs than ``config``'s."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    which = lambda c: {k: v for k, v in json.loads(json.dumps(c)).items() if k not in HOW}
+    return old.get("command", "an earlier command") if which(old.get("config", {})) != which(config) else None
 
 
 def main(argv=None) -> int:
