@@ -68,12 +68,17 @@ def _saved_step(folder):
         return 0
 
 
-@pytest.fixture(scope="module")
-def uninterrupted(cache, tmp_path_factory):
-    out = tmp_path_factory.mktemp("full")
-    done = subprocess.run(_offline_cmd(out), env=_env(cache), capture_output=True, text=True, timeout=600)
+def _finished(cmd_of, cache, tmp_path_factory, name: str):
+    """The folder of a command ``cmd_of(folder)`` run to its end."""
+    out = tmp_path_factory.mktemp(name)
+    done = subprocess.run(cmd_of(out), env=_env(cache), capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     return out
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(cache, tmp_path_factory):
+    return _finished(_offline_cmd, cache, tmp_path_factory, "full")
 
 
 # ------------------------------------------------------------------------------------------ 1. interruptions
@@ -416,10 +421,7 @@ def _sweep_cmd(out):
 
 @pytest.fixture(scope="module")
 def uninterrupted_sweep(cache, tmp_path_factory):
-    out = tmp_path_factory.mktemp("sweep")
-    done = subprocess.run(_sweep_cmd(out), env=_env(cache), capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
-    return out
+    return _finished(_sweep_cmd, cache, tmp_path_factory, "sweep")
 
 
 def _training_workers(pid):
