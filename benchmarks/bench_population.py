@@ -3,11 +3,13 @@
     python benchmarks/bench_population.py                  # O-RAAC_0.1 and O-D4PG, 5 seeds, B = 256 and 64
     python benchmarks/bench_population.py --seeds 3 --batch 256
     python benchmarks/bench_population.py --sweep 600      # also a sweep of the two rows at 600 steps, both ways
+    python benchmarks/bench_population.py --batch 256 128 --merge 0 16   # what the paper's critic merge would buy
 
 Per update: P agents of a row (the CPU preset at HalfCheetah's dimensions, S = 17, A = 6, on random data), updated
 one after the other (``alone``) and as one population (``population.update``), in turns, median CPU time of blocks
 on one BLAS thread;
-the last columns are the population's cost of copying its arrays before each update (what lets a diverged seed be
+``--merge`` sets the critic's merge width n (0: d wide, the CPU preset with which Table 1 was made; 16: the
+paper's), to measure what a cheaper critic would buy; the last columns are the population's cost of copying its arrays before each update (what lets a diverged seed be
 undone, ``training/population_offline.py``) and whether every seed ended bit for bit as alone. ``--sweep STEPS``
 runs ``table.sweep`` of the two rows on ``--dataset`` with ``--seeds`` seeds at STEPS steps (evaluations every
 STEPS/20, 20 and 100 episodes, as the default sweep), once with every seed alone and once with populations, in
@@ -36,10 +38,12 @@ ROWS = ("O-RAAC_0.1", "O-D4PG")
 S, A, N = 17, 6, 20_000          # HalfCheetah's state and action dimensions; transitions of the random data
 
 
-def agents(row: str, seeds: int, batch: int):
-    """(agent, [config per seed]) of a Table 1 row at the CPU preset and batch size ``batch``."""
+def agents(row: str, seeds: int, batch: int, merge: int = 0):
+    """(agent, [config per seed]) of a Table 1 row at the CPU preset, batch size ``batch`` and critic merge width
+    ``merge`` (0: the preset's, d wide)."""
+    settings = {"batch_size": batch, **({"critic_merge": merge} if merge else {})}
     cfgs = [offline.OfflineConfig(dataset="halfcheetah-medium", seed=s, **table.ROWS[row],
-                                  agent={"batch_size": batch}) for s in range(seeds)]
+                                  agent=settings) for s in range(seeds)]
     return offline.ALGORITHMS[cfgs[0].algo].agent, [c.agent_config() for c in cfgs]
 
 
@@ -58,8 +62,8 @@ def timed(fns, iters: int, blocks: int) -> list:
     return [1000 * float(np.median(ts)) for ts in times]
 
 
-def per_update(row: str, seeds: int, batch: int, iters: int, blocks: int) -> str:
-    agent, cfgs = agents(row, seeds, batch)
+def per_update(row: str, seeds: int, batch: int, iters: int, blocks: int, merge: int = 0) -> str:
+    agent, cfgs = agents(row, seeds, batch, merge)
     rng, f32 = np.random.default_rng(0), np.float32
     ds = {"s": rng.standard_normal((N, S)).astype(f32), "a": np.tanh(rng.standard_normal((N, A))).astype(f32),
           "r": rng.standard_normal(N).astype(f32), "s2": rng.standard_normal((N, S)).astype(f32),
@@ -82,7 +86,7 @@ def per_update(row: str, seeds: int, batch: int, iters: int, blocks: int) -> str
          lambda: snapshot.take(pop, rngs)], iters, blocks))
     same = all(np.array_equal(x, y) for (a, _), b in zip(solo, states) for (_, x), (_, y) in
                zip(nn.tree_leaves(checkpoint.agent_tree(a)), nn.tree_leaves(checkpoint.agent_tree(b))))
-    return (f"{row:<11} {batch:>5} {seeds:>6} {alone:>10.2f} {together:>12.2f} {alone / together:>8.2f} "
+    return (f"{row:<11} {merge or 'd':>5} {batch:>5} {seeds:>6} {alone:>10.2f} {together:>12.2f} {alone / together:>8.2f} "
             f"{copy:>12.3f} {str(same):>12}")
 
 
@@ -109,6 +113,7 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=6, help="updates per block")
     ap.add_argument("--blocks", type=int, default=5, help="blocks (the median is printed)")
     ap.add_argument("--sweep", type=int, default=0, metavar="STEPS", help="also time the sweep at STEPS steps")
+    ap.add_argument("--merge", type=int, nargs="*", default=[0], help="critic merge widths (0: d wide, the preset's)")
     ap.add_argument("--dataset", default="halfcheetah-medium", help="dataset of --sweep")
     ap.add_argument("--quick", action="store_true", help="2 updates per block, 3 blocks")
     a = ap.parse_args()
@@ -117,11 +122,12 @@ def main() -> None:
     print(f"Table 1's rows as populations, CPU preset, S={S} A={A}; CPU ms, median of {a.blocks} blocks of "
           f"{a.iters} updates; BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS')}; load average before: {os.getloadavg()[0]:.2f} on "
           f"{os.cpu_count()} cores")
-    print(f"{'row':<11} {'B':>5} {'agents':>6} {'alone ms':>10} {'pop ms/agent':>12} {'speed-up':>8} "
+    print(f"{'row':<11} {'merge':>5} {'B':>5} {'agents':>6} {'alone ms':>10} {'pop ms/agent':>12} {'speed-up':>8} "
           f"{'copy ms/agent':>12} {'bit for bit':>12}")
-    for batch in a.batch:
-        for row in ROWS:
-            print(per_update(row, a.seeds, batch, a.iters, a.blocks), flush=True)
+    for merge in a.merge:
+        for batch in a.batch:
+            for row in ROWS:
+                print(per_update(row, a.seeds, batch, a.iters, a.blocks, merge), flush=True)
     if a.sweep:
         print(f"table.sweep of {', '.join(ROWS)} on {a.dataset}, {a.seeds} seeds, {a.sweep} steps, one process:")
         with tempfile.TemporaryDirectory() as d:
