@@ -75,7 +75,7 @@ class OfflineConfig:
 
         The trade-off datasets all take 0.25, a recipe fixed before their results; the paper's 0.5 applies to the
         paper-penalty halfcheetah-medium only. The README's "λ ablation on the trade-off data" measures the choice:
-        on halfcheetah-medium λ = 0.5's final checkpoints fall below the behaviour (final CVaR_0.1 −27 against 74
+        on halfcheetah-medium λ = 0.5's final checkpoints fall below the behaviour (final CVaR_0.1 −27 against 78
         at 0.25 and the behaviour's 134), and λ = 0.05 is the best on both datasets measured."""
         return 0.5 if self.dataset == "halfcheetah-medium-paper" else 0.25
 
