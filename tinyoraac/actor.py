@@ -16,7 +16,7 @@ from __future__ import annotations
 import autograd.numpy as anp
 import numpy as np
 
-from .nn import F32, init_mlp, mlp
+from .nn import F32, init_mlp, mlp, tanh
 from .vae import behaviour
 
 
@@ -28,14 +28,14 @@ def init_actor(rng: np.random.Generator, S: int, A: int, hidden=(400, 300, 300),
 def perturb(params, s, b, lam: float, low, high):
     """π(s) = clip(b + λ·half·tanh(ξ_θ(s, b)), low, high): s (B, S), b (B, A) -> (B, A)."""
     half = (high - low) * F32(0.5)                                          # (A,)
-    xi = anp.tanh(mlp(params, anp.concatenate([s, b], axis=-1)))            # (B, A) in (−1, 1)
+    xi = tanh(mlp(params, anp.concatenate([s, b], axis=-1)))            # (B, A) in (−1, 1)
     return anp.clip(b + F32(lam) * half * xi, low, high)
 
 
 def raac(params, s, low, high):
     """RAAC's actor: centre + half·tanh(MLP(s)): s (B, S) -> (B, A) inside [low, high]."""
     centre, half = (high + low) * F32(0.5), (high - low) * F32(0.5)
-    return centre + half * anp.tanh(mlp(params, s))
+    return centre + half * tanh(mlp(params, s))
 
 
 def policy(params, s, b, lam: float, low, high):
