@@ -85,10 +85,9 @@ def learning_curves(runs: dict, path=None):
     for r in range(len(names)):
         axes[r, 0].set_ylabel(f"CVaR$_{{0.1}}$ of {ep}")
         axes[r, 1].set_ylabel(f"mean of {ep}")
-    n_max = max((max(n) for n in counts.values()), default=1)
-    fig.suptitle("Evaluations during training: " + ("one seed per curve" if n_max == 1 else
-                 "line = mean over seeds, band = ±1 std over seeds" + (" (none for one seed)" if min(
-                     min(n) for n in counts.values()) == 1 else "")), fontsize=11)
+    ns = [n for per_dataset in counts.values() for n in per_dataset] or [1]    # seeds per curve
+    what = "line = mean over seeds, band = ±1 std over seeds" + (" (none for one seed)" if min(ns) == 1 else "")
+    fig.suptitle("Evaluations during training: " + ("one seed per curve" if max(ns) == 1 else what), fontsize=11)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))         # room for the suptitle
     labels = [f"{row} ({_seeds(counts[row])})" if row in counts else "behaviour policy (dataset estimate)"
               for row in handles]

@@ -274,8 +274,7 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
     """
     run = Run(config, make_env, s_mean, s_std, evaluate=evaluate, progress=progress, desc=desc,
               checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
-    # np.errstate: autograd's tanh gradient 1/cosh² overflows to 1/inf = 0 for a saturated actor, the right limit
-    with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c, run.bar:
+    with interrupt_between_steps() as ctrl_c, run.bar:   # (a saturated actor's tanh: nn.tanh, no overflow warning)
         for t in run.steps():
             run.begin(t, ctrl_c.requested)
             if ctrl_c.requested:        # Ctrl-C arrived during the last step (or this step's checkpoint): stop

@@ -208,7 +208,7 @@ def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progr
     if len({run.t0 for run in runs}) > 1:
         raise TinyOraacError("the runs of a population were saved at different steps; resume them one by one")
     pop, agent = stack([run.state for run in runs]), runs[0].agent
-    with np.errstate(over="ignore"), interrupt_between_steps() as ctrl_c, runs[0].bar:
+    with interrupt_between_steps() as ctrl_c, runs[0].bar:
         for t in runs[0].steps():
             stop = ctrl_c.requested                 # read once: every run saves and stops at the same step
             for run in runs:
