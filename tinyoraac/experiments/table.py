@@ -124,11 +124,13 @@ def row_key(row: str, cfg: offline.OfflineConfig) -> str:
 
 
 def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
-    """A finished run with exactly these settings (a different budget or λ is not the same run)."""
+    """A finished run with exactly these settings: its results.json's (a different budget or λ is not the same run)
+    and its agent's whole config, which its last checkpoint keeps (a changed default is another run)."""
     try:
-        return json.loads((folder / "results.json").read_text())["config"] == json.loads(json.dumps(cfg.resolved()))
+        same = json.loads((folder / "results.json").read_text())["config"] == json.loads(json.dumps(cfg.resolved()))
     except (OSError, ValueError, KeyError):
         return False
+    return same and (ALGORITHMS[cfg.algo].config is None or resumes_at(folder, cfg) is not None)
 
 
 def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
@@ -145,8 +147,8 @@ def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
 
 def _run_unit(unit: list) -> str:
     """One unit of work, in whichever process the executor chose: a run alone (``offline.run``), or the seeds of
-    one (dataset, row) as one population (``offline.run_population``: the same per-seed folders and files).
-    Returns what the sweep logs of it."""
+    one (dataset, row) as one population (``offline.run_population``: the same per-seed folders and files); what
+    the sweep logs of it."""
     cfgs, folders, checkpoint_every = [job[0] for job in unit], [job[1] for job in unit], unit[0][2]
     steps = [resumes_at(folder, cfg) for cfg, folder in zip(cfgs, folders)]
     if len(unit) == 1:
@@ -162,10 +164,8 @@ def populations(todo: list, workers: int = 1) -> list:
     of one folder ``OUT/<dataset>/<row>...``, as one population where the agent allows it (``offline.population_ok``),
     every other job alone. With fewer units than ``workers``, the largest populations are halved to use them all."""
     groups: dict = {}
-    for job in todo:
-        cfg, folder = job[:2]
-        key = folder.parent if offline.population_ok(cfg) else folder
-        groups.setdefault(key, []).append(job)
+    for job in todo:   # (cfg, folder, ...)
+        groups.setdefault(job[1].parent if offline.population_ok(job[0]) else job[1], []).append(job)
     units = list(groups.values())
     while len(units) < workers and max(map(len, units), default=1) > 1:
         big = max(units, key=len)
