@@ -1,15 +1,15 @@
 """Table 1's seeds as populations: milliseconds per update, alone against in a population, and the sweep's CPU time.
 
-    python benchmarks/bench_population.py                  # O-RAAC_0.1 and O-D4PG, 5 seeds, B = 256 and 64
+    python benchmarks/bench_population.py                  # O-RAAC_0.1 and O-D4PG, 5 seeds, Table 1's n = 16, B = 128
     python benchmarks/bench_population.py --seeds 3 --batch 256
     python benchmarks/bench_population.py --sweep 600      # also a sweep of the two rows at 600 steps, both ways
-    python benchmarks/bench_population.py --batch 256 128 --merge 0 16   # what the paper's critic merge would buy
+    python benchmarks/bench_population.py --batch 256 128 --merge 0 16   # the recipe before (d wide, B = 256) and now
 
 Per update: P agents of a row (the CPU preset at HalfCheetah's dimensions, S = 17, A = 6, on random data), updated
 one after the other (``alone``) and as one population (``population.update``), in turns, median CPU time of blocks
 on one BLAS thread;
-``--merge`` sets the critic's merge width n (0: d wide, the CPU preset with which Table 1 was made; 16: the
-paper's), to measure what a cheaper critic would buy; the last columns are the population's cost of copying its arrays before each update (what lets a diverged seed be
+``--merge`` sets the critic's merge width n (16: the paper's, Table 1's CPU recipe; 0: d wide, the recipe before
+2026-12-23), to measure what the recipe buys; the last columns are the population's cost of copying its arrays before each update (what lets a diverged seed be
 undone, ``training/population_offline.py``) and whether every seed ended bit for bit as alone. ``--sweep STEPS``
 runs ``table.sweep`` of the two rows on ``--dataset`` with ``--seeds`` seeds at STEPS steps (evaluations every
 STEPS/20, 20 and 100 episodes, as the default sweep), once with every seed alone and once with populations, in
@@ -40,8 +40,8 @@ S, A, N = 17, 6, 20_000          # HalfCheetah's state and action dimensions; tr
 
 def agents(row: str, seeds: int, batch: int, merge: int = 0):
     """(agent, [config per seed]) of a Table 1 row at the CPU preset, batch size ``batch`` and critic merge width
-    ``merge`` (0: the preset's, d wide)."""
-    settings = {"batch_size": batch, **({"critic_merge": merge} if merge else {})}
+    ``merge`` (0: d wide)."""
+    settings = {"batch_size": batch, "critic_merge": merge or None}
     cfgs = [offline.OfflineConfig(dataset="halfcheetah-medium", seed=s, **table.ROWS[row],
                                   agent=settings) for s in range(seeds)]
     return offline.ALGORITHMS[cfgs[0].algo].agent, [c.agent_config() for c in cfgs]
@@ -109,11 +109,12 @@ def sweep_cpu(dataset: str, seeds: int, steps: int, folder: Path) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5, help="seeds of a row, the population's size")
-    ap.add_argument("--batch", type=int, nargs="*", default=[256, 64], help="batch sizes (the sweep's: 256)")
+    ap.add_argument("--batch", type=int, nargs="*", default=[128, 256], help="batch sizes (the sweep's: 128)")
     ap.add_argument("--iters", type=int, default=6, help="updates per block")
     ap.add_argument("--blocks", type=int, default=5, help="blocks (the median is printed)")
     ap.add_argument("--sweep", type=int, default=0, metavar="STEPS", help="also time the sweep at STEPS steps")
-    ap.add_argument("--merge", type=int, nargs="*", default=[0], help="critic merge widths (0: d wide, the preset's)")
+    ap.add_argument("--merge", type=int, nargs="*", default=[16],
+                    help="critic merge widths (16: the sweep's; 0: d wide)")
     ap.add_argument("--dataset", default="halfcheetah-medium", help="dataset of --sweep")
     ap.add_argument("--quick", action="store_true", help="2 updates per block, 3 blocks")
     a = ap.parse_args()

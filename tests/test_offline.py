@@ -10,7 +10,7 @@ import pytest
 
 from tinyoraac import data
 from tinyoraac.experiments import offline, table
-from tinyoraac.training import evaluate
+from tinyoraac.training import checkpoint, evaluate
 from tinyoraac.envs.mujoco import make_env
 from tinyoraac.metrics import cvar
 from tinyoraac.utils import TinyOraacError
@@ -90,6 +90,20 @@ def test_raac_and_o_d4pg_configs():
     assert offline.OfflineConfig(dataset="halfcheetah-medium-paper").agent_config().lam == 0.5   # the paper's λ
     assert offline.OfflineConfig(dataset="halfcheetah-medium").agent_config().lam == 0.25  # 0.5 collapses there
 
+@pytest.mark.parametrize("algo", ["oraac", "o-d4pg", "raac", "vae"])
+def test_the_cpu_preset_trains_on_batches_of_128_and_the_iqn_critics_merge_at_16(algo):
+    """Table 1's CPU recipe (README, Speed): B = 128 for every agent, the paper's n = 16 for the IQN critics;
+    ``--set`` still overrides it (the paper-penalty tables' recipe), and the paper preset keeps its own sizes."""
+    cfg = offline.OfflineConfig(algo=algo).agent_config()
+    assert (cfg.critic_merge, cfg.batch_size, cfg.gamma, cfg.vae_hidden) == (16, 128, 0.9, (256, 256))
+    before = offline.OfflineConfig(algo=algo, agent={"critic_merge": None, "batch_size": 256}).agent_config()
+    assert (before.critic_merge, before.batch_size) == (None, 256)
+    paper = offline.OfflineConfig(algo=algo, preset="paper").agent_config()
+    assert (paper.critic_merge, paper.batch_size, paper.critic_width) == (16, 256, 256)
+    for other in ("bear", "o-wcpg"):                       # the same batch; no IQN critic to merge
+        assert offline.OfflineConfig(algo=other).agent_config().batch_size == 128
+
+
 
 # ------------------------------------------------------------------------------------------ the sweep
 def test_sweep_skips_finished_runs_and_takes_any_executor(small_hopper, tmp_path, monkeypatch):
@@ -152,6 +166,12 @@ def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, m
     assert json.loads((base[0][2] / "results.json").read_text())["config"]["agent"] == {}   # untouched
     assert set(table.collect(base + sized)["hopper-medium"]) == {
         "O-D4PG", "O-D4PG λ=0.1 actor_hidden=8-8 batch_size=16"}
+    # a changed default of the recipe (as B = 256 -> 128 was) makes the run another one: the sweep makes it again
+    recipe = {**offline.BUDGETS["cpu"], "agent": {**offline.BUDGETS["cpu"]["agent"], "batch_size": 64}}
+    monkeypatch.setitem(offline.BUDGETS, "cpu", recipe)
+    assert table.is_done(sized[0][2], sized[0][1]) and not table.is_done(base[0][2], base[0][1])
+    table.sweep(base + sized, workers=1, log=lambda *_: None)
+    assert table.is_done(base[0][2], base[0][1]) and checkpoint.load_raw(base[0][2])[1]["config"]["batch_size"] == 64
 
 
 def test_table_cli_refuses_an_unknown_agent_setting(tmp_path):
@@ -189,7 +209,7 @@ def test_a_redesigned_dataset_is_another_run(tmp_path, monkeypatch):
     the old run as finished, and resuming or loading it is refused with what to do."""
     import dataclasses
     from tinyoraac.envs import mujoco
-    cfg = offline.OfflineConfig(dataset="hopper-medium", steps=10)
+    cfg = offline.OfflineConfig(dataset="hopper-medium", algo="behavior", steps=10)   # no agent: no checkpoint
     folder = tmp_path / "run"
     folder.mkdir()
     (folder / "results.json").write_text(json.dumps({"config": cfg.resolved()}))

@@ -16,10 +16,14 @@ from .. import distortions, oraac
 from ..agent import Agent
 from ..baselines import bear, wcpg
 
-# The CPU budget found by the study in README ("Offline MuJoCo"); "paper" is the Appendix's.
+# The CPU budget found by the study in README ("Offline MuJoCo"); "paper" is the Appendix's. B = 128 (the authors'
+# Hopper batch) for every agent and, for the O-RAAC family's IQN critic ("iqn"), the paper's merge width n = 16:
+# together they halve Table 1's sweep (README, Speed). The paper-penalty tables were made before, with B = 256
+# and a d-wide merge (``--set batch_size=256 --set critic_merge=None``).
 BUDGETS = {
-    "cpu": {"steps": 6_000, "agent": dict(gamma=0.9, mu=0.05, vae_hidden=(256, 256))},
-    "paper": {"steps": 200_000, "agent": {}},
+    "cpu": {"steps": 6_000, "agent": dict(gamma=0.9, mu=0.05, vae_hidden=(256, 256), batch_size=128),
+            "iqn": dict(critic_merge=16)},
+    "paper": {"steps": 200_000, "agent": {}, "iqn": {}},
 }
 
 
@@ -67,7 +71,8 @@ def oraac_config(cfg, variant: str) -> oraac.Config:
     last = {"distortion": cfg.distortion} if variant in ("oraac", "raac") else {}
     if variant == "raac":
         last["lam"] = 1.0
-    return oraac.Config.preset(_preset(cfg), variant, **_settings(cfg, {"lam": cfg.resolved()["lam"]}, last))
+    first = {**BUDGETS[cfg.preset]["iqn"], "lam": cfg.resolved()["lam"]}
+    return oraac.Config.preset(_preset(cfg), variant, **_settings(cfg, first, last))
 
 
 def owcpg_config(cfg) -> wcpg.Config:
