@@ -28,13 +28,13 @@ from tinyoraac.lib.process import BLAS_THREAD_VARS, keep_freed_memory  # NumPy-f
 SIZES = {"paper": "paper (critic 256, actor 400-300-300, VAE 750-750, B=256)",
          "authors-hopper": "authors' hopper (critic 128, B=128)",
          "cpu": "CPU default (critic 64, actor 64-64, VAE 256-256, B=256)",
-         "table1": "Table 1's (critic 64 with n=16, actor 64-64, VAE 256-256, B=128)",
+         "cpu-n16-b128": "CPU default, n=16 merge, B=128",
          "cpu-b64": "CPU default, B=64",
          "cpu-half": "half nets (critic 32, actor 32-32, VAE 128-128, B=256)",
          "cpu-half-b64": "half nets, B=64"}
 # the size study's settings (README "CPU budget"): oraac.Config overrides of the "cpu" preset
 HALF = dict(critic_width=32, actor_hidden=(32, 32), vae_hidden=(128, 128))
-VARIANTS = {"table1": dict(critic_merge=16, batch_size=128),   # Table 1's recipe since 2026-12-23
+VARIANTS = {"cpu-n16-b128": dict(critic_merge=16, batch_size=128),   # the recipe that halves the sweep (README)
             "cpu-b64": dict(batch_size=64), "cpu-half": HALF, "cpu-half-b64": dict(HALF, batch_size=64)}
 
 

@@ -1,15 +1,15 @@
 """Table 1's seeds as populations: milliseconds per update, alone against in a population, and the sweep's CPU time.
 
-    python benchmarks/bench_population.py                  # O-RAAC_0.1 and O-D4PG, 5 seeds, Table 1's n = 16, B = 128
+    python benchmarks/bench_population.py                  # O-RAAC_0.1 and O-D4PG, 5 seeds, B = 256 and 128
     python benchmarks/bench_population.py --seeds 3 --batch 256
     python benchmarks/bench_population.py --sweep 600      # also a sweep of the two rows at 600 steps, both ways
-    python benchmarks/bench_population.py --batch 256 128 --merge 0 16   # the recipe before (d wide, B = 256) and now
+    python benchmarks/bench_population.py --batch 256 128 --merge 0 16   # what the paper's critic merge would buy
 
 Per update: P agents of a row (the CPU preset at HalfCheetah's dimensions, S = 17, A = 6, on random data), updated
 one after the other (``alone``) and as one population (``population.update``), in turns, median CPU time of blocks
 on one BLAS thread;
-``--merge`` sets the critic's merge width n (16: the paper's, Table 1's CPU recipe; 0: d wide, the recipe before
-2026-12-23), to measure what the recipe buys; the last columns are the population's cost of copying its arrays before each update (what lets a diverged seed be
+``--merge`` sets the critic's merge width n (0: d wide, the CPU preset with which Table 1 was made; 16: the
+paper's), to measure what a cheaper critic would buy; the last columns are the population's cost of copying its arrays before each update (what lets a diverged seed be
 undone, ``training/population_offline.py``) and whether every seed ended bit for bit as alone. ``--sweep STEPS``
 runs ``table.sweep`` of the two rows on ``--dataset`` with ``--seeds`` seeds at STEPS steps (evaluations every
 STEPS/20, 20 and 100 episodes, as the default sweep), once with every seed alone and once with populations, in
@@ -109,12 +109,12 @@ def sweep_cpu(dataset: str, seeds: int, steps: int, folder: Path) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5, help="seeds of a row, the population's size")
-    ap.add_argument("--batch", type=int, nargs="*", default=[128, 256], help="batch sizes (the sweep's: 128)")
+    ap.add_argument("--batch", type=int, nargs="*", default=[256, 128], help="batch sizes (the sweep's: 256)")
     ap.add_argument("--iters", type=int, default=6, help="updates per block")
     ap.add_argument("--blocks", type=int, default=5, help="blocks (the median is printed)")
     ap.add_argument("--sweep", type=int, default=0, metavar="STEPS", help="also time the sweep at STEPS steps")
-    ap.add_argument("--merge", type=int, nargs="*", default=[16],
-                    help="critic merge widths (16: the sweep's; 0: d wide)")
+    ap.add_argument("--merge", type=int, nargs="*", default=[0],
+                    help="critic merge widths (0: d wide, the sweep's; 16: the paper's)")
     ap.add_argument("--dataset", default="halfcheetah-medium", help="dataset of --sweep")
     ap.add_argument("--quick", action="store_true", help="2 updates per block, 3 blocks")
     a = ap.parse_args()

@@ -90,19 +90,17 @@ def test_raac_and_o_d4pg_configs():
     assert offline.OfflineConfig(dataset="halfcheetah-medium-paper").agent_config().lam == 0.5   # the paper's λ
     assert offline.OfflineConfig(dataset="halfcheetah-medium").agent_config().lam == 0.25  # 0.5 collapses there
 
+
 @pytest.mark.parametrize("algo", ["oraac", "o-d4pg", "raac", "vae"])
-def test_the_cpu_preset_trains_on_batches_of_128_and_the_iqn_critics_merge_at_16(algo):
-    """Table 1's CPU recipe (README, Speed): B = 128 for every agent, the paper's n = 16 for the IQN critics;
-    ``--set`` still overrides it (the paper-penalty tables' recipe), and the paper preset keeps its own sizes."""
+def test_the_cpu_preset_keeps_table_1s_recipe_and_set_gives_the_cheaper_one(algo):
+    """Table 1 was made with B = 256 and a d-wide critic merge; the recipe that halves the sweep (README, Speed) is
+    ``--set critic_merge=16 --set batch_size=128``, and the paper preset keeps its own sizes."""
     cfg = offline.OfflineConfig(algo=algo).agent_config()
-    assert (cfg.critic_merge, cfg.batch_size, cfg.gamma, cfg.vae_hidden) == (16, 128, 0.9, (256, 256))
-    before = offline.OfflineConfig(algo=algo, agent={"critic_merge": None, "batch_size": 256}).agent_config()
-    assert (before.critic_merge, before.batch_size) == (None, 256)
+    assert (cfg.critic_merge, cfg.batch_size, cfg.gamma, cfg.vae_hidden) == (None, 256, 0.9, (256, 256))
+    cheap = offline.OfflineConfig(algo=algo, agent={"critic_merge": 16, "batch_size": 128}).agent_config()
+    assert (cheap.critic_merge, cheap.batch_size, cheap.gamma) == (16, 128, 0.9)
     paper = offline.OfflineConfig(algo=algo, preset="paper").agent_config()
     assert (paper.critic_merge, paper.batch_size, paper.critic_width) == (16, 256, 256)
-    for other in ("bear", "o-wcpg"):                       # the same batch; no IQN critic to merge
-        assert offline.OfflineConfig(algo=other).agent_config().batch_size == 128
-
 
 
 # ------------------------------------------------------------------------------------------ the sweep
@@ -166,7 +164,7 @@ def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, m
     assert json.loads((base[0][2] / "results.json").read_text())["config"]["agent"] == {}   # untouched
     assert set(table.collect(base + sized)["hopper-medium"]) == {
         "O-D4PG", "O-D4PG λ=0.1 actor_hidden=8-8 batch_size=16"}
-    # a changed default of the recipe (as B = 256 -> 128 was) makes the run another one: the sweep makes it again
+    # a changed default of the recipe (here B) makes the run another one: the sweep makes it again
     recipe = {**offline.BUDGETS["cpu"], "agent": {**offline.BUDGETS["cpu"]["agent"], "batch_size": 64}}
     monkeypatch.setitem(offline.BUDGETS, "cpu", recipe)
     assert table.is_done(sized[0][2], sized[0][1]) and not table.is_done(base[0][2], base[0][1])

@@ -9,9 +9,9 @@ Paper Section 3.1 and Appendix "Critic architecture":
 * ψ_τ: a ReLU layer on 16 cosine features cos(π i τ), i = 1..16 (Dabney et al. 2018, eq. 4), to width n;
 * f: an MLP with one hidden ReLU layer of 32 units and a scalar output.
 The appendix gives m_sa "a single hidden layer with n = 16 units" and ψ_τ: R → R^n, so the product lives in
-R^16 (``merge=16``: the ``paper`` preset and Table 1's offline CPU recipe, ``experiments/algorithms.py``).
-``merge=None`` makes it d wide instead (``oraac.Config``'s default, which the car and the paper-penalty tables
-use); the per-τ arrays are then (B, N, d), 4× larger at d = 64.
+R^16 (``merge=16``, the ``paper`` preset). ``merge=None`` makes it d wide instead, as tinyoraac's CPU preset
+does (the setting its published results were made with); the per-τ arrays are then (B, N, d), 4× larger at
+d = 64 (README, Speed, measures what n = 16 would save, and what it changes).
 
 Speed: the (s, a) embedding u₁ is computed **once per sample** (B, d) and broadcast over the N quantile
 levels, never tiled to B·N rows as in the authors' code. That alone halves the cost of an update. Differentiated

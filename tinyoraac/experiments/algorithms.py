@@ -16,14 +16,12 @@ from .. import distortions, oraac
 from ..agent import Agent
 from ..baselines import bear, wcpg
 
-# The CPU budget found by the study in README ("Offline MuJoCo"); "paper" is the Appendix's. B = 128 (the authors'
-# Hopper batch) for every agent and, for the O-RAAC family's IQN critic ("iqn"), the paper's merge width n = 16:
-# together they halve Table 1's sweep (README, Speed). The paper-penalty tables were made before, with B = 256
-# and a d-wide merge (``--set batch_size=256 --set critic_merge=None``).
+# The CPU budget found by the study in README ("Offline MuJoCo"); "paper" is the Appendix's. The paper's critic merge
+# n = 16 with B = 128 (``--set critic_merge=16 --set batch_size=128``) halves Table 1's sweep but did not keep its
+# results (README, Speed: "A recipe that halves the sweep"), so it is not the default.
 BUDGETS = {
-    "cpu": {"steps": 6_000, "agent": dict(gamma=0.9, mu=0.05, vae_hidden=(256, 256), batch_size=128),
-            "iqn": dict(critic_merge=16)},
-    "paper": {"steps": 200_000, "agent": {}, "iqn": {}},
+    "cpu": {"steps": 6_000, "agent": dict(gamma=0.9, mu=0.05, vae_hidden=(256, 256))},
+    "paper": {"steps": 200_000, "agent": {}},
 }
 
 
@@ -71,8 +69,7 @@ def oraac_config(cfg, variant: str) -> oraac.Config:
     last = {"distortion": cfg.distortion} if variant in ("oraac", "raac") else {}
     if variant == "raac":
         last["lam"] = 1.0
-    first = {**BUDGETS[cfg.preset]["iqn"], "lam": cfg.resolved()["lam"]}
-    return oraac.Config.preset(_preset(cfg), variant, **_settings(cfg, first, last))
+    return oraac.Config.preset(_preset(cfg), variant, **_settings(cfg, {"lam": cfg.resolved()["lam"]}, last))
 
 
 def owcpg_config(cfg) -> wcpg.Config:
