@@ -358,6 +358,24 @@ def test_catalogue_checkpoint_of_other_settings_is_refused_on_resume(tmp_path):
         oraac.train(other, _bandit(), progress=False, checkpoint_dir=tmp_path, resume=True)
 
 
+
+def test_catalogue_checkpoint_metadata_alone_and_a_truncated_checkpoint(tmp_path):
+    """``load_meta`` (what the sweep reads to tell a finished run) gives ``load_raw``'s metadata without the arrays;
+    a truncated or foreign file is a clear error either way."""
+    cfg = oraac.Config(steps=10, batch_size=16, critic_width=8, actor_hidden=(8,), vae_hidden=(8,))
+    oraac.train(cfg, _bandit(), progress=False, checkpoint_dir=tmp_path, checkpoint_every=5)
+    meta = checkpoint.load_meta(tmp_path)
+    assert meta == checkpoint.load_raw(tmp_path)[1] and meta["step"] == 10
+    path = tmp_path / checkpoint.FILE
+    path.write_bytes(path.read_bytes()[:200])
+    for load in (checkpoint.load_meta, checkpoint.load_raw):
+        with pytest.raises(TinyOraacError, match="truncated"):
+            load(tmp_path)
+    np.savez(path, w=np.zeros(2))                                      # an npz without metadata
+    for load in (checkpoint.load_meta, checkpoint.load_raw):
+        with pytest.raises(TinyOraacError, match="not a tinyoraac checkpoint"):
+            load(tmp_path)
+
 # ------------------------------------------------------------------------------------------ 4. determinism
 def test_same_seed_same_results_across_processes_and_worker_counts(cache, tmp_path, monkeypatch):
     monkeypatch.setenv("TINYORAAC_CACHE", str(cache))

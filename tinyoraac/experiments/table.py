@@ -124,8 +124,7 @@ def row_key(row: str, cfg: offline.OfflineConfig) -> str:
 
 
 def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
-    """A finished run with exactly these settings: its results.json's (a different budget or λ is not the same run)
-    and its agent's whole config, which its last checkpoint keeps (a changed default is another run)."""
+    """A finished run with these settings: its results.json's and its agent's whole config (its last checkpoint's)."""
     try:
         same = json.loads((folder / "results.json").read_text())["config"] == json.loads(json.dumps(cfg.resolved()))
     except (OSError, ValueError, KeyError):
@@ -138,7 +137,7 @@ def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
     if not checkpoint.exists(folder) or ALGORITHMS[cfg.algo].config is None:
         return None
     try:
-        _, meta = checkpoint.load_raw(folder)
+        meta = checkpoint.load_meta(folder)
     except (OSError, ValueError, TinyOraacError):
         return None  # unreadable: the run starts afresh
     same = meta.get("config") == checkpoint.jsonable(cfg.agent_config().to_dict())
@@ -147,8 +146,8 @@ def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
 
 def _run_unit(unit: list) -> str:
     """One unit of work, in whichever process the executor chose: a run alone (``offline.run``), or the seeds of
-    one (dataset, row) as one population (``offline.run_population``: the same per-seed folders and files); what
-    the sweep logs of it."""
+    one (dataset, row) as one population (``offline.run_population``: the same per-seed folders and files).
+    Returns what the sweep logs of it."""
     cfgs, folders, checkpoint_every = [job[0] for job in unit], [job[1] for job in unit], unit[0][2]
     steps = [resumes_at(folder, cfg) for cfg, folder in zip(cfgs, folders)]
     if len(unit) == 1:

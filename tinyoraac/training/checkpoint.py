@@ -81,10 +81,31 @@ def load_raw(folder) -> tuple[dict, dict]:
     """``(tree, meta)`` of ``folder/checkpoint.npz``; TinyOraacError for a file that is not a checkpoint."""
     path = Path(folder) / FILE
     tree = nn.load(path)
+    return tree, _meta(path, tree.pop("meta.json", None))
+
+
+def load_meta(folder) -> dict:
+    """The ``meta`` of ``folder/checkpoint.npz`` alone, without reading its arrays (the sweep's check of a run)."""
+    path = Path(folder) / FILE
     try:
-        return tree, json.loads(str(tree.pop("meta.json")))
-    except (KeyError, ValueError) as e:
-        raise TinyOraacError(f"{path} is not a tinyoraac checkpoint (no readable metadata)") from e
+        with np.load(path, allow_pickle=False) as f:
+            raw = f["meta.json"] if "meta.json" in f.files else None
+    except FileNotFoundError as e:
+        raise TinyOraacError(f"no checkpoint at {path}") from e
+    except Exception as e:  # zipfile.BadZipFile, ValueError from a truncated file, ... (as nn.load)
+        raise TinyOraacError(f"{path} is not a readable checkpoint ({e}); it may be truncated") from e
+    return _meta(path, raw)
+
+
+def _meta(path: Path, raw) -> dict:
+    """The checkpoint's JSON metadata from its ``meta.json`` entry (None: the file has none)."""
+    error = TinyOraacError(f"{path} is not a tinyoraac checkpoint (no readable metadata)")
+    if raw is None:
+        raise error
+    try:
+        return json.loads(str(raw))
+    except ValueError as e:
+        raise error from e
 
 
 def exists(folder) -> bool:
