@@ -150,7 +150,7 @@ def test_lambda_sweep_jobs_and_figure(tmp_path):
     assert (tmp_path / "lam.png").stat().st_size > 5_000
 
 
-def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, monkeypatch):
+def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(offline.data, "load", lambda *a, **k: small_hopper)
     tiny = dict(steps=20, eval_every=10, eval_episodes=2, final_episodes=2, data_size=20_000)
     base = table.make_jobs(["hopper-medium"], ["O-D4PG"], 1, tmp_path, **tiny)
@@ -168,8 +168,19 @@ def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, m
     recipe = {**offline.BUDGETS["cpu"], "agent": {**offline.BUDGETS["cpu"]["agent"], "batch_size": 64}}
     monkeypatch.setitem(offline.BUDGETS, "cpu", recipe)
     assert table.is_done(sized[0][2], sized[0][1]) and not table.is_done(base[0][2], base[0][1])
+    assert table.current(base + sized) == sized                  # and a report leaves it out, saying so
+    from tinyoraac import table as table_cli
+    flags = ["--datasets", "hopper-medium", "--rows", "O-D4PG", "--seeds", "0", "--steps", "20", "--eval-every", "10",
+             "--eval-episodes", "2", "--final-episodes", "2", "--data-size", "20000", "--out", str(tmp_path)]
+    assert table_cli.main(["--report-only", "--no-figures"] + flags) == 0
+    out = capsys.readouterr().out
+    assert "| O-D4PG |" not in out and f"note: 1 finished run(s) in {tmp_path} were made with other settings" in out
+    assert str(base[0][2]) in out and "without --report-only makes them again" in out
     table.sweep(base + sized, workers=1, log=lambda *_: None)
     assert table.is_done(base[0][2], base[0][1]) and checkpoint.load_raw(base[0][2])[1]["config"]["batch_size"] == 64
+    assert table_cli.main(["--report-only", "--no-figures"] + flags) == 0
+    out = capsys.readouterr().out
+    assert "| O-D4PG | 1 |" in out and "note:" not in out             # made again: today's run, reported
 
 
 def test_table_cli_refuses_an_unknown_agent_setting(tmp_path):

@@ -29,7 +29,7 @@ from pathlib import Path  # noqa: E402
 from .experiments import cluster  # noqa: E402  (imports Dask only when --executor dask asks for it)
 from .experiments.algorithms import BUDGETS, config_classes  # noqa: E402
 from .experiments.table import *  # noqa: E402,F401,F403  (the sweep's names, for ``from tinyoraac import table``)
-from .experiments.table import ROWS, SweepConfig, collect, markdown, run, write_figures  # noqa: E402
+from .experiments.table import ROWS, SweepConfig, collect, current, markdown, run, write_figures  # noqa: E402
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .utils import atomic_write, write_json  # noqa: E402
@@ -105,7 +105,10 @@ def _main(argv=None) -> int:
         finally:
             if client is not None:
                 client.close()
-    table = collect(jobs)
+    today = current(jobs)      # runs made with another recipe (a default changed since) are not today's results
+    done = {folder for _, _, folder in today}
+    stale = [folder for _, _, folder in jobs if (folder / "results.json").is_file() and folder not in done]
+    table = collect(today)
     text = markdown(table)
     print(text)
     out = Path(cfg.out)
@@ -114,8 +117,12 @@ def _main(argv=None) -> int:
     atomic_write(out / "table.md", lambda tmp: Path(tmp).write_text(text))
     write_json(out / "table.json", {"command": command, "config": dataclasses.asdict(cfg),
                                     "datasets": {k: {"algorithms": v} for k, v in table.items()}})
-    figures = write_figures(jobs, out) if not a.no_figures else []
+    figures = write_figures(today, out) if not a.no_figures else []
     print(f"wrote {out}/table.md, {out}/table.json" + "".join(f", {p.name}" for p in figures))
+    if stale:      # only with --report-only: a sweep makes them again
+        print(f"note: {len(stale)} finished run(s) in {out} were made with other settings than today's (e.g. a default "
+              f"changed since), so they are not in this report: {', '.join(map(str, stale[:3]))}"
+              f"{', ...' if len(stale) > 3 else ''}; the same command without --report-only makes them again")
     if replaced:   # the report of each selection is its own; the runs behind the old one are all still there
         print(f"note: these replace the report of `{replaced}` (another selection of runs); that command with "
               f"--report-only remakes it from its runs, which are untouched")

@@ -24,9 +24,10 @@ def shipped() -> dict:
 
 def table1(datasets, sweep="runs/table", rows=None) -> tuple[dict, str]:
     """``({dataset: {row: cell}}, where it came from)`` for ``datasets``, cells as ``table.collect`` makes them:
-    from the runs finished in ``sweep`` if it holds any of these datasets' runs, else from the shipped summary."""
+    from the runs finished in ``sweep`` with today's settings if it holds any of these datasets' runs, else from
+    the shipped summary."""
     jobs = table.make_jobs(datasets, rows or list(table.ROWS), table.SweepConfig.seeds, Path(sweep))
-    own = table.collect(jobs)
+    own = table.collect(table.current(jobs))    # runs made with today's settings only
     if any(own.get(name) for name in datasets):
         return own, f"the runs finished in {sweep}"
     summary = shipped()

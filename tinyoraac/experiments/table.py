@@ -5,10 +5,10 @@ The sweep is a list of independent jobs (one ``offline.OfflineConfig`` each) han
 executor: the local default is a process pool with one BLAS thread per worker; ``sweep(jobs, executor=...)`` takes
 any other executor unchanged (a Dask cluster's: ``experiments/cluster.py``, docs/cluster.md). By default the seeds
 of a (dataset, row) go to the executor as one job, trained as one population (``offline.run_population``: the same
-numbers and per-seed files as alone); ``population=False`` runs each seed alone. A job whose
-``OUT/<dataset>/<row>/seed<k>/results.json`` exists with the same settings is skipped, so an interrupted sweep
-resumes where it stopped and a larger sweep reuses a smaller one. The table prints CVaR_0.1, Mean and Duration as
-mean (std) over seeds per dataset block, beside the paper's figures (``OUT/table.md``, ``OUT/table.json``).
+numbers and per-seed files as alone); ``population=False`` runs each seed alone. A job whose run in
+``OUT/<dataset>/<row>/seed<k>`` finished with today's settings (``is_done``) is skipped, so an interrupted sweep
+resumes where it stopped and a larger one reuses a smaller one; runs made with other settings are made again (a
+report, ``current``, leaves them out). The table: CVaR_0.1, Mean, Duration beside the paper's (``OUT/table.md``).
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from .algorithms import ALGORITHMS
 
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())["table1_offline_mujoco"]
 METRICS = ("cvar_0.1", "mean", "duration")
-# Table 1's rows: name -> the OfflineConfig fields that make it. Later issues add rows with ``add_row``.
+# Table 1's rows: name -> the OfflineConfig fields that make it (``add_row`` adds one).
 ROWS = {
     "O-RAAC_0.1": dict(algo="oraac", distortion="cvar:0.1"),
     "O-RAAC_0.25": dict(algo="oraac", distortion="cvar:0.25"),
@@ -37,16 +37,15 @@ ROWS = {
     "RAAC": dict(algo="raac", distortion="cvar:0.1"),
     "VAE": dict(algo="vae"),
     "Behavior": dict(algo="behavior"),
+    "O-WCPG": dict(algo="o-wcpg"),   # issue 7: tinyoraac/owcpg.py
+    "BEAR": dict(algo="bear"),       # issue 7: tinyoraac/baselines/bear.py
 }
 
 
 def add_row(name: str, **fields) -> None:
-    """A new row of the table, e.g. ``add_row("O-WCPG", algo="o-wcpg")``."""
+    """A new row of the table, e.g. ``add_row("O-RAAC_0.5", algo="oraac", distortion="cvar:0.5")``."""
     ROWS[name] = fields
 
-
-add_row("O-WCPG", algo="o-wcpg")   # issue 7: tinyoraac/owcpg.py
-add_row("BEAR", algo="bear")       # issue 7: tinyoraac/bear.py
 
 
 @dataclass
@@ -87,7 +86,7 @@ def run(cfg: SweepConfig, executor: cf.Executor | None = None, log=print) -> dic
         data.load(name, size=cfg.data_size, seed=cfg.data_seed)
     sweep(jobs, cfg.workers, executor=executor, log=log, checkpoint_every=cfg.checkpoint_every,
           population=cfg.population)
-    return collect(jobs)
+    return collect(current(jobs))
 
 
 def distortion_rows(specs) -> list:
@@ -95,9 +94,8 @@ def distortion_rows(specs) -> list:
     names = []
     for spec in specs:
         cfg = offline.OfflineConfig(algo="oraac", distortion=spec)                    # parses and checks it, once
-        name = offline.label(cfg)
-        add_row(name, algo="oraac", distortion=cfg.distortion)
-        names.append(name)
+        names.append(offline.label(cfg))
+        add_row(names[-1], algo="oraac", distortion=cfg.distortion)
     return names
 
 
@@ -130,6 +128,11 @@ def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
     except (OSError, ValueError, KeyError):
         return False
     return same and (ALGORITHMS[cfg.algo].config is None or resumes_at(folder, cfg) is not None)
+
+
+def current(jobs: list) -> list:
+    """The jobs whose runs are finished with today's settings (``is_done``): all a report may show as today's."""
+    return [job for job in jobs if is_done(job[2], job[1])]
 
 
 def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
@@ -223,13 +226,10 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
 
 
 def finished(jobs: list):
-    """``(row key, cfg, results.json)`` of each finished job, keyed by ``row_key``."""
+    """``(row key, cfg, results.json)`` of each finished job, whatever made it (``current`` keeps today's runs)."""
     for row, cfg, folder in jobs:
-        try:
-            res = json.loads((folder / "results.json").read_text())
-        except OSError:
-            continue
-        yield row_key(row, cfg), cfg, res
+        if (folder / "results.json").is_file():
+            yield row_key(row, cfg), cfg, json.loads((folder / "results.json").read_text())
 
 
 def load_runs(jobs: list) -> dict:
