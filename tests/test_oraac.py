@@ -142,10 +142,23 @@ def test_presets_and_algorithms_by_name():
     (dict(lr_critic=-1e-3), "lr_critic must be positive"), (dict(lam=-0.1), "lam"),
     (dict(distortion="cvar:1.5"), "alpha"), (dict(gamma=1.5), "gamma"), (dict(batch_size=0), "batch_size"),
     (dict(actor_every=0), "actor_every"),
+    # layer sizes and the reward scale: once tracebacks from deep in NumPy, or a run that learnt nothing
+    (dict(critic_merge=0), "critic_merge must be a whole number of at least 1, got 0"),
+    (dict(critic_merge=-3), "critic_merge must be"), (dict(critic_f_hidden=0), "critic_f_hidden"),
+    (dict(critic_width=16.5), "critic_width must be a whole number"),
+    (dict(vae_hidden=(0, 5)), r"vae_hidden must be a list of layer widths, each a whole number of at least 1, got \(0, 5\)"),
+    (dict(actor_hidden=(-1,)), "actor_hidden must be a list"), (dict(vae_latent=0), "vae_latent"),
+    (dict(reward_scale=0.0), "reward_scale must be positive"), (dict(reward_scale=-1.0), "reward_scale"),
 ])
 def test_invalid_configuration_is_refused(kw, message):
     with pytest.raises(TinyOraacError, match=message):
         oraac.Config(**kw)
+
+
+def test_layer_sizes_that_are_allowed_stay_allowed():
+    """None (the default merge and latent) and no hidden layer at all (a linear actor or VAE) are settings."""
+    cfg = oraac.Config(critic_merge=None, vae_latent=None, actor_hidden=(), vae_hidden=[8])
+    assert cfg.critic_merge is None and cfg.actor_hidden == () and oraac.Config(critic_merge=16).critic_merge == 16
 
 
 def test_a_batch_larger_than_the_dataset_is_refused():

@@ -229,6 +229,10 @@ def test_catalogue_truncated_dataset_file_is_regenerated(tmp_path, capsys):
     (["--distortion", "cvar:1.5"], "alpha must be in (0, 1]"),
     (["--lam", "-0.5"], "--lam: -0.5 is not allowed: it must be ≥ 0"),
     (["--set", "batch_size=50000"], "larger than the dataset"),
+    (["--set", "critic_merge=0"], "critic_merge must be a whole number of at least 1, got 0"),
+    (["--set", "vae_hidden=[0, 5]"], "vae_hidden must be a list of layer widths"),
+    (["--algo", "bear", "--set", "critic_hidden=[64, 0]"], "critic_hidden must be a list of layer widths"),
+    (["--set", "reward_scale=0"], "reward_scale must be positive"),
     (["--resume", "--out", "/nonexistent/run"], "nothing to resume in /nonexistent/run"),
 ])
 def test_catalogue_bad_names_and_settings_through_the_cli(cache, args, message):

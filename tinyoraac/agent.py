@@ -67,7 +67,9 @@ class AgentConfig:
                 raise TinyOraacError(f"{name} must be positive, got {getattr(self, name)}")
         if not 0 <= self.gamma <= 1 or not 0 < self.mu <= 1:
             raise TinyOraacError(f"need 0 ≤ gamma ≤ 1 and 0 < mu ≤ 1, got gamma={self.gamma}, mu={self.mu}")
-        at_least_one(self, "batch_size")
+        if not self.reward_scale > 0:   # 0 would leave the critic nothing to learn, a negative one flip the goal
+            raise TinyOraacError(f"reward_scale must be positive, got {self.reward_scale}")
+        at_least_one(self, "batch_size", "actor_hidden", "vae_hidden", "vae_latent")
 
     def to_dict(self) -> dict:
         """Every field, a distortion by its label (what checkpoints compare and histories record)."""
@@ -91,10 +93,16 @@ class PerturbationConfig(AgentConfig):
 
 
 def at_least_one(config, *names: str) -> None:
-    """Raise :class:`TinyOraacError` unless each field ``names`` of ``config`` is at least 1."""
+    """Raise :class:`TinyOraacError` unless each field ``names`` of ``config`` is a whole number of at least 1, a list
+    of them (hidden layers; empty: none), or None (where None means "the default", as ``vae_latent``'s 2·|A|)."""
     for name in names:
-        if int(getattr(config, name)) < 1:
-            raise TinyOraacError(f"{name} must be at least 1, got {getattr(config, name)}")
+        value = getattr(config, name)
+        sizes = list(value) if isinstance(value, (list, tuple)) else [] if value is None else [value]
+        if not all(isinstance(n, (int, float, np.number)) and not isinstance(n, bool) and n >= 1 and n == int(n)
+                   for n in sizes):
+            what = "a list of layer widths, each a whole number of at least 1" if isinstance(value, (list, tuple)) \
+                else "a whole number of at least 1"
+            raise TinyOraacError(f"{name} must be {what}, got {value!r}")
 
 
 @dataclass

@@ -65,7 +65,7 @@ class Config(PerturbationConfig):
         if not self.kappa > 0:
             raise TinyOraacError(f"kappa must be positive, got {self.kappa}")
         at_least_one(self, "n_quantiles", "n_target_quantiles", "n_actor_quantiles", "critic_width",
-                     "n_action_samples")
+                     "critic_f_hidden", "critic_merge", "n_action_samples")
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
 
 

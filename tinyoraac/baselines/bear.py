@@ -83,7 +83,7 @@ class Config(AgentConfig):
                 raise TinyOraacError(f"{name} must be positive, got {getattr(self, name)}")
         if not 0 <= self.lam_clip <= 1:
             raise TinyOraacError(f"need 0 ≤ lam_clip ≤ 1, got {self.lam_clip}")
-        at_least_one(self, "n_critics", "n_target_actions", "n_mmd")
+        at_least_one(self, "n_critics", "n_target_actions", "n_mmd", "critic_hidden")
 
 
 # ---------------------------------------------------------------------------------------------------------------

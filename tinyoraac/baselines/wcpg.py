@@ -27,7 +27,7 @@ import autograd.numpy as anp
 import numpy as np
 
 from ..actor import act as actor_act, init_actor, policy
-from ..agent import Agent, PerturbationConfig, TrainState, actor_turn, new_state, observe, step
+from ..agent import Agent, PerturbationConfig, TrainState, actor_turn, at_least_one, new_state, observe, step
 from ..lib.normal import normal_pdf, normal_ppf
 from ..nn import F32, init_mlp, mean, mlp, polyak
 from ..training import loop
@@ -51,6 +51,7 @@ class Config(PerturbationConfig):
         super().__post_init__()
         if not 0.0 < self.alpha <= 1.0:
             raise TinyOraacError(f"alpha must be in (0, 1], got {self.alpha}")
+        at_least_one(self, "critic_width")
 
 
 def cvar_factor(alpha: float) -> float:
