@@ -90,8 +90,15 @@ def test_adam_moments_are_views_of_one_vector_and_a_bad_gradient_changes_nothing
     before = [x.copy() for _, x in nn.tree_leaves(p)] + [opt._m.copy(), opt._v.copy()]
     with pytest.raises(FloatingPointError, match="NaN or inf"):
         opt.step(p, {"a": [np.full((2, 3), np.nan, np.float32)], "b": np.zeros(4, np.float32)})
+    with pytest.raises(FloatingPointError, match="NaN or inf"):                   # an inf in the second leaf
+        opt.step(p, {"a": [np.ones((2, 3), np.float32)], "b": np.array([0, -np.inf, 0, 0], np.float32)})
     after = [x for _, x in nn.tree_leaves(p)] + [opt._m, opt._v]
     assert all(np.array_equal(x, y) for x, y in zip(before, after)) and opt.t == 1
+    huge = np.finfo(np.float32).max                                              # finite, but its sum is not
+    opt3 = nn.Adam({"b": np.zeros(4, np.float32)}, lr=0.1)
+    with np.errstate(over="ignore"):                                             # v = g² overflows: not checked
+        opt3.step({"b": np.zeros(4, np.float32)}, {"b": np.full(4, huge, np.float32)})
+    assert opt3.t == 1
     saved = nn.tree_map(np.copy, opt.state())
     opt2 = nn.Adam(p, lr=0.1)
     opt2.load_state(saved)                                               # copies into the views
