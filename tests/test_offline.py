@@ -254,6 +254,11 @@ def test_the_shipped_summary_holds_table_1_and_a_sweep_of_ones_own_takes_its_pla
     cells, source = results.table1(["hopper-medium"], tmp_path / "mine")
     assert source == f"the runs finished in {tmp_path / 'mine'}"
     assert cells["hopper-medium"]["Behavior"]["summary"]["mean"]["mean"] == 2.0
+    old = table.make_jobs(["hopper-medium"], ["Behavior"], [0], tmp_path / "old")[0][2]   # made with other settings
+    old.mkdir(parents=True)
+    (old / "results.json").write_text(json.dumps({"config": {**cfg.resolved(), "steps": 7}, "selected": metrics,
+                                                  "final": metrics}))
+    assert "shipped summary" in results.table1(["hopper-medium"], tmp_path / "old")[1]   # not shown as today's
 
 
 def test_a_report_of_another_selection_says_which_report_it_replaces(tmp_path, capsys, monkeypatch):
