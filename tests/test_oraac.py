@@ -146,6 +146,7 @@ def test_presets_and_algorithms_by_name():
     (dict(critic_merge=0), "critic_merge must be a whole number of at least 1, got 0"),
     (dict(critic_merge=-3), "critic_merge must be"), (dict(critic_f_hidden=0), "critic_f_hidden"),
     (dict(critic_width=16.5), "critic_width must be a whole number"),
+    (dict(critic_width=float("inf")), "critic_width must be a whole number"),
     (dict(vae_hidden=(0, 5)), r"vae_hidden must be a list of layer widths, each a whole number of at least 1, got \(0, 5\)"),
     (dict(actor_hidden=(-1,)), "actor_hidden must be a list"), (dict(vae_latent=0), "vae_latent"),
     (dict(reward_scale=0.0), "reward_scale must be positive"), (dict(reward_scale=-1.0), "reward_scale"),

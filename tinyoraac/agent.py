@@ -98,8 +98,8 @@ def at_least_one(config, *names: str) -> None:
     for name in names:
         value = getattr(config, name)
         sizes = list(value) if isinstance(value, (list, tuple)) else [] if value is None else [value]
-        if not all(isinstance(n, (int, float, np.number)) and not isinstance(n, bool) and n >= 1 and n == int(n)
-                   for n in sizes):
+        if not all(isinstance(n, (int, float, np.number)) and not isinstance(n, bool) and n >= 1
+                   and float(n).is_integer() for n in sizes):          # inf and NaN are not whole numbers
             what = "a list of layer widths, each a whole number of at least 1" if isinstance(value, (list, tuple)) \
                 else "a whole number of at least 1"
             raise TinyOraacError(f"{name} must be {what}, got {value!r}")
