@@ -91,12 +91,10 @@ def run(cfg: SweepConfig, executor: cf.Executor | None = None, log=print) -> dic
 
 def distortion_rows(specs) -> list:
     """An O-RAAC row per distortion spec (a built-in, ``file.py:fn`` or ``module:fn``): their names."""
-    names = []
-    for spec in specs:
-        cfg = offline.OfflineConfig(algo="oraac", distortion=spec)                    # parses and checks it, once
-        names.append(offline.label(cfg))
-        add_row(names[-1], algo="oraac", distortion=cfg.distortion)
-    return names
+    cfgs = [offline.OfflineConfig(algo="oraac", distortion=spec) for spec in specs]  # all parsed and checked first
+    rows = {offline.label(cfg): dict(algo="oraac", distortion=cfg.distortion) for cfg in cfgs}
+    ROWS.update(rows)
+    return list(rows)
 
 
 def _value(v) -> str:
@@ -228,8 +226,11 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
 def finished(jobs: list):
     """``(row key, cfg, results.json)`` of each finished job, whatever made it (``current`` keeps today's runs)."""
     for row, cfg, folder in jobs:
-        if (folder / "results.json").is_file():
-            yield row_key(row, cfg), cfg, json.loads((folder / "results.json").read_text())
+        try:
+            res = json.loads((folder / "results.json").read_text())
+        except OSError:                  # none, or unreadable: not a finished run
+            continue
+        yield row_key(row, cfg), cfg, res
 
 
 def load_runs(jobs: list) -> dict:
