@@ -172,10 +172,10 @@ def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, m
     from tinyoraac import table as table_cli
     flags = ["--datasets", "hopper-medium", "--rows", "O-D4PG", "--seeds", "0", "--steps", "20", "--eval-every", "10",
              "--eval-episodes", "2", "--final-episodes", "2", "--data-size", "20000", "--out", str(tmp_path)]
-    assert table_cli.main(["--report-only", "--no-figures"] + flags) == 0
-    out = capsys.readouterr().out
-    assert "| O-D4PG |" not in out and f"note: 1 finished run(s) in {tmp_path} were made with other settings" in out
-    assert str(base[0][2]) in out and "without --report-only makes them again" in out
+    assert table_cli.main(["--report-only", "--no-figures"] + flags) == 2      # none of today's: nothing written
+    err = capsys.readouterr().err
+    assert f"nothing to report in {tmp_path}" in err and "1 was made with other defaults" in err
+    assert str(base[0][2]) in err and not (tmp_path / "table.md").exists()
     table.sweep(base + sized, workers=1, log=lambda *_: None)
     assert table.is_done(base[0][2], base[0][1]) and checkpoint.load_raw(base[0][2])[1]["config"]["batch_size"] == 64
     assert table_cli.main(["--report-only", "--no-figures"] + flags) == 0
@@ -264,12 +264,18 @@ def test_the_shipped_summary_holds_table_1_and_a_sweep_of_ones_own_takes_its_pla
 def test_a_report_of_another_selection_says_which_report_it_replaces(tmp_path, capsys, monkeypatch):
     from tinyoraac import table as table_cli
     monkeypatch.setenv("TINYORAAC_CACHE", str(tmp_path / "cache"))
-    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--out", str(tmp_path / "t")]
-    assert table_cli.main(base + ["--rows", "O-D4PG"]) == 0
+    for _, cfg, folder in table.make_jobs(["hopper-medium"], ["Behavior"], [0, 1], tmp_path / "t"):
+        folder.mkdir(parents=True)                                    # two finished runs (no agent: no checkpoint)
+        metrics = {"cvar_0.1": 1.0, "mean": 2.0, "duration": 3.0}
+        (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": metrics,
+                                                         "final": metrics}))
+    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "Behavior",
+            "--out", str(tmp_path / "t")]
+    assert table_cli.main(base + ["--seeds", "0"]) == 0
     assert "note:" not in capsys.readouterr().out                     # nothing there before
-    assert table_cli.main(base + ["--rows", "O-D4PG", "--workers", "1"]) == 0
+    assert table_cli.main(base + ["--seeds", "0", "--workers", "1"]) == 0
     assert "note:" not in capsys.readouterr().out                     # the same runs, however run
-    assert table_cli.main(base + ["--rows", "VAE"]) == 0
+    assert table_cli.main(base + ["--seeds", "0", "1"]) == 0
     out = capsys.readouterr().out
-    assert "note: these replace the report of `python -m tinyoraac.table" in out and "--rows O-D4PG" in out
-    assert json.loads((tmp_path / "t" / "table.json").read_text())["config"]["rows"] == ["VAE"]
+    assert "note: these replace the report of `python -m tinyoraac.table" in out and "--seeds 0 --workers 1" in out
+    assert json.loads((tmp_path / "t" / "table.json").read_text())["config"]["seeds"] == [0, 1]

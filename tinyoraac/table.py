@@ -23,13 +23,14 @@ if __name__ == "__main__":
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import json  # noqa: E402
+import shlex  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .experiments import cluster  # noqa: E402  (imports Dask only when --executor dask asks for it)
 from .experiments.algorithms import BUDGETS, config_classes  # noqa: E402
 from .experiments.table import *  # noqa: E402,F401,F403  (the sweep's names, for ``from tinyoraac import table``)
-from .experiments.table import ROWS, SweepConfig, collect, current, markdown, run, write_figures  # noqa: E402
+from .experiments.table import ROWS, SweepConfig, collect, current, is_done, markdown, run, write_figures  # noqa: E402
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .utils import atomic_write, write_json  # noqa: E402
@@ -105,13 +106,19 @@ def _main(argv=None) -> int:
         finally:
             if client is not None:
                 client.close()
-    today = current(jobs)      # runs made with another recipe (a default changed since) are not today's results
+    today = current(jobs)      # runs made with other settings (flags or defaults) are not today's results
     done = {folder for _, _, folder in today}
-    stale = [folder for _, _, folder in jobs if (folder / "results.json").is_file() and folder not in done]
+    stale = [(folder, job) for _, job, folder in jobs if (folder / "results.json").is_file() and folder not in done]
+    out = Path(cfg.out)
+    if a.report_only and not today:       # a report of nothing: an error, and nothing is written
+        raise cli.UsageError(f"--report-only: nothing to report in {out}: none of the {len(jobs)} run(s) of this "
+                             "selection has finished with these settings" + (
+                                 f", but {len(stale)} finished run(s) there were made otherwise"
+                                 + _stale_note(stale, cfg, a) if stale else
+                                 "; give the --out of a sweep, or run without --report-only to make them"))
     table = collect(today)
     text = markdown(table)
     print(text)
-    out = Path(cfg.out)
     command = " ".join([PROG, *(argv if argv is not None else sys.argv[1:])])
     replaced = _report_of_another_selection(out / "table.json", dataclasses.asdict(cfg))
     atomic_write(out / "table.md", lambda tmp: Path(tmp).write_text(text))
@@ -119,10 +126,8 @@ def _main(argv=None) -> int:
                                     "datasets": {k: {"algorithms": v} for k, v in table.items()}})
     figures = write_figures(today, out) if not a.no_figures else []
     print(f"wrote {out}/table.md, {out}/table.json" + "".join(f", {p.name}" for p in figures))
-    if stale:      # only with --report-only: a sweep makes them again
-        print(f"note: {len(stale)} finished run(s) in {out} were made with other settings than today's (e.g. a default "
-              f"changed since), so they are not in this report: {', '.join(map(str, stale[:3]))}"
-              f"{', ...' if len(stale) > 3 else ''}; the same command without --report-only makes them again")
+    if stale:      # only with --report-only (a sweep has made them again with today's settings)
+        print(f"note: {len(stale)} finished run(s) in {out} are not in this report" + _stale_note(stale, cfg, a))
     if replaced:   # the report of each selection is its own; the runs behind the old one are all still there
         print(f"note: these replace the report of `{replaced}` (another selection of runs); that command with "
               f"--report-only remakes it from its runs, which are untouched")
@@ -130,6 +135,60 @@ def _main(argv=None) -> int:
 
 
 HOW = ("workers", "checkpoint_every", "population", "out")   # how a sweep runs, not which runs it reports
+FLAGS = ("preset", "steps", "eval_every", "eval_episodes", "final_episodes", "data_size", "data_seed")  # not in folders
+
+
+def made_with(folder: Path, cfg) -> dict | None:
+    """The options (of ``FLAGS``) other than ``cfg``'s with which the finished run in ``folder`` was made, fewest
+    first: ``{}`` for today's run, None when no options make it one (a default changed since, or a redesign)."""
+    try:
+        saved = json.loads((folder / "results.json").read_text())["config"]
+        changes = {k: saved[k] for k in FLAGS if saved[k] != cfg.resolved()[k]}
+        for k in list(changes):        # eval_every follows steps, steps may be the preset's: drop what follows
+            rest = {key: v for key, v in changes.items() if key != k}
+            if json.loads(json.dumps(dataclasses.replace(cfg, **rest).resolved())) == saved:
+                changes = rest
+        return changes if is_done(folder, dataclasses.replace(cfg, **changes)) else None
+    except (OSError, ValueError, KeyError, TypeError, cli.TinyOraacError):
+        return None
+
+
+def _report_command(cfg: SweepConfig, a, changes: dict) -> str:
+    """The ``--report-only`` command of the sweep ``cfg`` with the options ``changes`` in place of its own."""
+    parts, default = ["--report-only"] + (["--no-figures"] if a.no_figures else []), SweepConfig()
+    for f in dataclasses.fields(SweepConfig):
+        value = changes.get(f.name, getattr(cfg, f.name))
+        if f.name in HOW[:3] or value == getattr(default, f.name) or value is None:
+            continue
+        if f.name == "agent":
+            parts += [f"--set {k}={v if isinstance(v, str) else json.dumps(v, separators=(',', ':'))}"
+                      for k, v in sorted(value.items())]
+        else:
+            parts.append("--distortion" if f.name == "distortions" else "--" + f.name.replace("_", "-"))
+            parts += map(str, value) if isinstance(value, (tuple, list)) else [str(value)]
+    return " ".join([PROG] + [shlex.quote(p) if not p.startswith("--set ") else "--set " + shlex.quote(p[6:])
+                              for p in parts])
+
+
+def _stale_note(stale: list, cfg: SweepConfig, a) -> str:
+    """``: `` and what the runs ``stale`` ((folder, cfg) each, finished with other settings) were made with, and
+    the command that reports them, per group of the same settings (never a command that trains them again)."""
+    groups: dict = {}
+    for folder, job in stale:
+        changes = made_with(folder, job)
+        groups.setdefault(None if changes is None else json.dumps(changes), []).append(folder)
+    lines = []
+    for key, folders in sorted(groups.items(), key=lambda kv: (kv[0] is None, -len(kv[1]))):
+        shown = ", ".join(map(str, folders[:3])) + (", ..." if len(folders) > 3 else "")
+        were = f"{len(folders)} {'was' if len(folders) == 1 else 'were'} made with other"
+        if key is None:
+            lines.append(f"{were} defaults (a default of the recipe changed since, or the dataset was redesigned), "
+                         f"which no option reproduces: {shown}")
+        else:
+            flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in json.loads(key).items())
+            lines.append(f"{were} options ({flags}): {shown}; `{_report_command(cfg, a, json.loads(key))}` "
+                         "reports them")
+    return ": " + "; ".join(lines)
 
 
 def _report_of_another_selection(path: Path, config: dict) -> str | None:

@@ -1,0 +1,128 @@
+"""The reliability catalogue, continued (``tests/test_reliability.py`` is its first part): the edges of the command
+line a newcomer meets in the first hour. A reader that leaves a pipe early, a report of nothing, a report of runs
+made with other settings, a finished run and ``--out``, a batch larger than the dataset, ``python -m tinyoraac``,
+one style of help, the car's ``render_mode``, and the Minari export's ``--force`` and how to load what it wrote.
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tinyoraac.experiments import offline, table
+from tinyoraac.lib import cli
+
+ENV = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "TINYORAAC_QUIET": "1"}
+METRICS = {"cvar_0.1": 1.0, "mean": 2.0, "duration": 3.0}
+
+
+# ------------------------------------------------------------------------------------------ a reader that leaves
+def test_a_closed_pipe_ends_the_output_not_the_work(capsys):
+    """``... | head``: once the reader is gone, the rest of the output goes nowhere, the command's work goes on
+    and its own exit status stands; no BrokenPipeError, not even at exit."""
+    read, write = os.pipe()
+    os.close(read)                                             # the reader has left before the first line
+    done = []
+
+    def body(argv):
+        for i in range(3):
+            print(f"line {i}")
+        done.append("the work after the printing")
+        return 0
+
+    saved = sys.stdout
+    sys.stdout = os.fdopen(write, "w")
+    try:
+        assert cli.command(body, prog="p") == 0
+        sys.stdout.write("more\n")                                   # the descriptor now writes to the null device
+        sys.stdout.flush()
+    finally:
+        sys.stdout.close()
+        sys.stdout = saved
+    assert done == ["the work after the printing"] and capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("module, argv", [("tinyoraac.data", ["list"]), ("tinyoraac.coursework", ["list"]),
+                                          ("tinyoraac.table", ["--help"])])
+def test_a_command_piped_into_head_ends_quietly(module, argv, tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", module, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**ENV, "TINYORAAC_CACHE": str(tmp_path)}, cwd=tmp_path)
+    proc.stdout.close()                                              # `| head -0`: the reader leaves at once
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0 and err == "", err
+
+
+# ------------------------------------------------------------------------------------------ table --report-only
+def _finished(out: Path, row="Behavior", seeds=(0,), **settings) -> list:
+    """Finished runs of ``row`` in ``out`` as a sweep with ``settings`` would leave them (no agent: no checkpoint)."""
+    jobs = table.make_jobs(["hopper-medium"], [row], list(seeds), out, **settings)
+    for _, cfg, folder in jobs:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": METRICS,
+                                                         "final": METRICS}))
+    return jobs
+
+
+def test_a_report_of_nothing_is_an_error_that_writes_nothing(tmp_path, capsys):
+    from tinyoraac import table as table_cli
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    for out in (empty, tmp_path / "missing"):
+        assert table_cli.main(["--report-only", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("python -m tinyoraac.table: error: --report-only: nothing "
+                                                       f"to report in {out}: none of the 270 run(s)"), err
+        assert "without --report-only to make them" in err
+    assert list(empty.iterdir()) == [] and not (tmp_path / "missing").exists()
+
+
+def test_runs_made_with_other_options_are_named_with_the_command_that_reports_them(tmp_path, capsys):
+    from tinyoraac import table as table_cli
+    old = _finished(tmp_path, seeds=(0, 1), steps=20, final_episodes=5)      # made with --steps 20 --final-episodes 5
+    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "Behavior", "--seeds", "0",
+            "1", "--out", str(tmp_path)]
+    assert table_cli.main(base) == 2                                 # none of today's: nothing is written
+    err = capsys.readouterr().err
+    command = (f"python -m tinyoraac.table --report-only --no-figures --datasets hopper-medium --rows Behavior "
+               f"--seeds 0 1 --steps 20 --final-episodes 5 --out {tmp_path}")
+    assert "but 2 finished run(s) there were made otherwise: 2 were made with other options (--steps 20 " \
+           f"--final-episodes 5): {old[0][2]}, {old[1][2]}; `{command}` reports them" in err, err
+    assert "without --report-only" not in err and "make them again" not in err
+    assert not (tmp_path / "table.md").exists()
+    assert table_cli.main(command.split()[3:]) == 0                  # the suggested command reports them
+    assert "| Behavior | 2 |" in capsys.readouterr().out
+    _finished(tmp_path, seeds=(1,))                                  # seed 1 made again with today's settings
+    assert table_cli.main(base) == 0
+    out = capsys.readouterr().out
+    assert "| Behavior | 1 |" in out and "note: 1 finished run(s) in" in out and "are not in this report: 1 was " \
+        f"made with other options (--steps 20 --final-episodes 5): {old[0][2]};" in out
+    assert "without --report-only" not in out
+
+
+def test_runs_made_before_a_default_changed_are_named_with_what_reproduces_them(tmp_path, capsys, monkeypatch):
+    """A changed default the options can undo (the budget's steps) gets the command with that option; one they
+    cannot (the dataset redesigned) is named as such, and neither note suggests training them again."""
+    import dataclasses
+    from tinyoraac import table as table_cli
+    from tinyoraac.envs import mujoco
+    steps = offline.BUDGETS["cpu"]["steps"]
+    old = _finished(tmp_path, seeds=(0, 1, 2))
+    monkeypatch.setitem(offline.BUDGETS, "cpu", {**offline.BUDGETS["cpu"], "steps": steps + 1})   # a new default
+    _finished(tmp_path, seeds=(0,))                                  # seed 0 made again with today's
+    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "Behavior", "--seeds", "0",
+            "1", "2", "--out", str(tmp_path)]
+    assert table_cli.main(base) == 0
+    out = capsys.readouterr().out
+    assert "| Behavior | 1 |" in out and f"2 were made with other options (--steps {steps}): {old[1][2]}, " \
+        f"{old[2][2]}; `python -m tinyoraac.table --report-only --no-figures --datasets hopper-medium --rows " \
+        f"Behavior --seeds 0 1 2 --steps {steps} --out {tmp_path}` reports them" in out, out
+    spec = mujoco.DATASETS["hopper-medium"]                          # redesigned: no option brings the old back
+    monkeypatch.setitem(mujoco.DATASETS, "hopper-medium",
+                        dataclasses.replace(spec, risk=dataclasses.replace(spec.risk, penalty=spec.risk.penalty + 1)))
+    assert table_cli.main(base) == 2
+    err = capsys.readouterr().err
+    assert "but 3 finished run(s) there were made otherwise: 3 were made with other defaults (a default of the " \
+        "recipe changed since, or the dataset was redesigned), which no option reproduces" in err, err
+    assert "without --report-only" not in err and "`" not in err
