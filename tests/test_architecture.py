@@ -32,10 +32,10 @@ LAYERS = {
     7: ["tinyoraac.experiments", "tinyoraac.experiments.algorithms", "tinyoraac.experiments.offline",
         "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
         "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.experiments.cluster",
-        "tinyoraac.experiments.results",
+        "tinyoraac.experiments.results", "tinyoraac.experiments.fidelity",
         "tinyoraac.coursework"],
     8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
-        "tinyoraac.owcpg", "tinyoraac.behavior"],                                                    # commands
+        "tinyoraac.owcpg", "tinyoraac.behavior", "tinyoraac.fidelity"],                                                    # commands
     9: ["tinyoraac"],   # the package's face: old module names (MOVED) and the gymnasium ids (envs/ids.py)
 }
 LAYER_NAMES = {9: "the package (import tinyoraac)", 0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
@@ -168,7 +168,7 @@ def test_the_learning_core_knows_nothing_of_populations_processes_or_commands():
 
 
 def test_only_entry_points_make_process_wide_settings():
-    allowed = {"tinyoraac.car", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.owcpg",
+    allowed = {"tinyoraac.car", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.owcpg", "tinyoraac.fidelity",
                "tinyoraac.experiments.car", "tinyoraac.experiments.table", "tinyoraac.experiments.cluster",
                "tinyoraac.lib.process"}
     callers = set()
