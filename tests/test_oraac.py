@@ -96,8 +96,9 @@ def test_actor_every_k_steps_the_actor_and_its_target_on_every_kth_update_only(m
     data = risky_bandit(T=300)
     rng = np.random.default_rng(0)
 
-    def changes(every):
-        cfg = mod.Config.preset("cpu", "raac" if module == "oraac" else "wcpg", **{**TINY, "actor_every": every})
+    def changes(every, first=0):
+        cfg = mod.Config.preset("cpu", "raac" if module == "oraac" else "wcpg",
+                                **{**TINY, "actor_every": every, "critic_first": first})
         state = mod.init(cfg, 2, 1, -1.0, 1.0, np.random.default_rng(0))
         out = []
         for _ in range(6):
@@ -117,6 +118,10 @@ def test_actor_every_k_steps_the_actor_and_its_target_on_every_kth_update_only(m
     assert [("actor" in c, "target" in c, "logged" in c) for c in every3] == [(k % 3 == 2,) * 3 for k in range(6)]
     assert all("critic" in c for c in every3)
     assert all({"critic", "actor", "target", "logged"} <= c for c in changes(1))
+    # a critic-first phase: the first 4 updates step the critic only, then the actor on every update
+    first4 = changes(1, first=4)
+    assert [("actor" in c, "target" in c, "logged" in c) for c in first4] == [(k >= 4,) * 3 for k in range(6)]
+    assert all("critic" in c for c in first4)
 
 
 def test_actions_respect_asymmetric_bounds():
@@ -141,7 +146,8 @@ def test_presets_and_algorithms_by_name():
 @pytest.mark.parametrize("kw, message", [
     (dict(lr_critic=-1e-3), "lr_critic must be positive"), (dict(lam=-0.1), "lam"),
     (dict(distortion="cvar:1.5"), "alpha"), (dict(gamma=1.5), "gamma"), (dict(batch_size=0), "batch_size"),
-    (dict(actor_every=0), "actor_every"),
+    (dict(actor_every=0), "actor_every"), (dict(critic_first=-1), "critic_first must be a whole number ≥ 0"),
+    (dict(critic_first=2.5), "critic_first"), (dict(eval_start=-5), "eval_start must be a whole number ≥ 0"),
     # layer sizes and the reward scale: once tracebacks from deep in NumPy, or a run that learnt nothing
     (dict(critic_merge=0), "critic_merge must be a whole number of at least 1, got 0"),
     (dict(critic_merge=-3), "critic_merge must be"), (dict(critic_f_hidden=0), "critic_f_hidden"),
@@ -173,6 +179,11 @@ def test_evaluation_keeps_the_best_checkpoint():
                        evaluate=lambda act: {"cvar_0.1": next(scores), "mean": 0.0}, progress=False)
     assert [e["step"] for e in hist["evals"]] == [2, 4, 6]
     assert hist["best"]["step"] == 4 and hist["best"]["metrics"]["cvar_0.1"] == 5.0
+    # eval_start: no evaluation, so no selected checkpoint, until after that step
+    scores = iter([1.0, 5.0, 2.0])
+    hist = oraac.train(oraac.Config(steps=10, eval_every=2, eval_start=4, **TINY), risky_bandit(T=300),
+                       evaluate=lambda act: {"cvar_0.1": next(scores), "mean": 0.0}, progress=False)
+    assert [e["step"] for e in hist["evals"]] == [6, 8, 10] and hist["best"]["step"] == 8
 
 
 def test_best_of_n_action_choice_against_a_loop_over_the_candidates():

@@ -44,6 +44,7 @@ class AgentConfig:
     vae_latent: int | None = None                  # latent dimension of the VAE (None: 2·|A|, as in BCQ)
     steps: int = 20_000                            # gradient steps of ``train``
     eval_every: int = 2_500                        # evaluate every this many steps (0: never)
+    eval_start: int = 0                            # evaluate (and so select checkpoints) only after this step
     log_every: int = 250                           # record training metrics every this many steps
     normalize_states: bool = True                  # standardise states with the dataset's mean and std
     reward_scale: float = 1.0                      # rewards are multiplied by this inside the critic
@@ -70,6 +71,8 @@ class AgentConfig:
         if not self.reward_scale > 0:   # 0 would leave the critic nothing to learn, a negative one flip the goal
             raise TinyOraacError(f"reward_scale must be positive, got {self.reward_scale}")
         at_least_one(self, "batch_size", "actor_hidden", "vae_hidden", "vae_latent")
+        if not (isinstance(self.eval_start, (int, np.integer)) and self.eval_start >= 0):
+            raise TinyOraacError(f"eval_start must be a whole number ≥ 0, got {self.eval_start!r}")
 
     def to_dict(self) -> dict:
         """Every field, a distortion by its label (what checkpoints compare and histories record)."""
@@ -84,12 +87,15 @@ class PerturbationConfig(AgentConfig):
     use_vae: bool = True                           # False: no imitation learner, the plain actor (RAAC, WCPG)
     lam: float = 0.25                              # λ, the perturbation scale of π = b + λξ (eq. 8)
     actor_every: int = 1                           # the actor (and its target) steps on every this-many-th update
+    critic_first: int = 0                          # the first this many updates step the critic (and VAE) only
 
     def __post_init__(self):
         super().__post_init__()
         if self.lam < 0:
             raise TinyOraacError(f"lam (λ) must be ≥ 0, got {self.lam}")
         at_least_one(self, "actor_every")
+        if not (isinstance(self.critic_first, (int, np.integer)) and self.critic_first >= 0):
+            raise TinyOraacError(f"critic_first must be a whole number ≥ 0, got {self.critic_first!r}")
 
 
 def at_least_one(config, *names: str) -> None:
@@ -140,8 +146,11 @@ def step(state: TrainState, name: str, loss_fn, *args):
 
 
 def actor_turn(state: TrainState) -> bool:
-    """Does this update step the actor? Every ``actor_every``-th one (TD3's delayed policy updates; 1: all)."""
-    return (state.step + 1) % state.config.actor_every == 0
+    """Does this update step the actor? None of the first ``critic_first`` (the critic first learns the initial
+    policy's return distribution, tail included), then every ``actor_every``-th one (TD3's delayed policy
+    updates; 1: all)."""
+    cfg = state.config
+    return state.step >= cfg.critic_first and (state.step + 1) % cfg.actor_every == 0
 
 
 def observe(state: TrainState, s) -> tuple[np.ndarray, bool]:

@@ -69,7 +69,7 @@ class Run:
         step, cfg = self.state.step, self.config
         if step % cfg.log_every == 0:
             self.history["log"].append({"step": step, **metrics})
-        if self.evaluate is not None and cfg.eval_every and step % cfg.eval_every == 0:
+        if self.evaluate is not None and cfg.eval_every and step % cfg.eval_every == 0 and step > cfg.eval_start:
             self.run_eval()
         if self.every and step % self.every == 0:
             self.save()
