@@ -126,3 +126,86 @@ def test_runs_made_before_a_default_changed_are_named_with_what_reproduces_them(
     assert "but 3 finished run(s) there were made otherwise: 3 were made with other defaults (a default of the " \
         "recipe changed since, or the dataset was redesigned), which no option reproduces" in err, err
     assert "without --report-only" not in err and "`" not in err
+
+
+# ------------------------------------------------------------------------------------------ offline: a finished run
+@pytest.fixture
+def offline_cli(monkeypatch, tmp_path):
+    """``python -m tinyoraac.offline`` in-process, its ``run`` recording the calls and what it found in ``--out``."""
+    import tinyoraac.offline as offline_cli
+    calls = []
+
+    def run(cfg, out, **kw):
+        calls.append((sorted(p.name for p in Path(out).iterdir()), kw["resume"]))
+        return {"selected": {**METRICS, "step": 5}, "final": METRICS, "runtime_s": 0.0}
+    monkeypatch.setattr(offline_cli, "run", run)
+    monkeypatch.setenv("TINYORAAC_CACHE", str(tmp_path / "cache"))
+    offline_cli.calls = calls
+    return offline_cli
+
+
+def _finished_run(folder: Path) -> dict:
+    """A finished run of the default settings in ``folder``: run.json, results.json, final.npz (its files)."""
+    cfg = offline.OfflineConfig()
+    folder.mkdir(parents=True)
+    (folder / "run.json").write_text(json.dumps(cfg.resolved()))
+    (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": {**METRICS, "step": 9},
+                                                     "final": METRICS}))
+    (folder / "final.npz").write_bytes(b"the parameters")
+    return {p.name: p.read_bytes() for p in folder.iterdir()}
+
+
+def test_a_finished_run_is_not_replaced_without_force(offline_cli, tmp_path, capsys):
+    before = _finished_run(tmp_path / "run")
+    assert offline_cli.main(["--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"python -m tinyoraac.offline: error: --out {tmp_path}/run holds a finished run "
+                   f"({tmp_path}/run/results.json); add --force to replace it, or give another --out\n")
+    assert offline_cli.main(["--out", str(tmp_path / "run"), "--resume", "--force"]) == 2
+    assert "give one of them" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir()} == before and offline_cli.calls == []
+    assert offline_cli.main(["--out", str(tmp_path / "run"), "--force"]) == 0     # replaced: the old results go first
+    assert offline_cli.calls == [(["run.json"], False)]
+
+
+def test_resume_on_a_finished_run_says_so_and_writes_nothing(offline_cli, tmp_path, capsys):
+    before = _finished_run(tmp_path / "run")
+    assert offline_cli.main(["--out", str(tmp_path / "run"), "--resume"]) == 0
+    out, err = capsys.readouterr()
+    assert "selected: CVaR_0.1      1.0" in out and "(step 9)" in out                 # its results, as it ended
+    assert err.strip() == (f"python -m tinyoraac.offline: the run in {tmp_path}/run is finished ({tmp_path}/run/"
+                           "results.json): nothing to resume, nothing was written (to run it again, use --force "
+                           "instead of --resume)")
+    assert {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir()} == before and offline_cli.calls == []
+    assert offline_cli.main(["--out", str(tmp_path / "run"), "--resume", "--seed", "3"]) == 2   # other settings
+    assert "the saved run has other settings (seed 0, not 3)" in capsys.readouterr().err
+
+
+def test_an_unfinished_run_folder_keeps_its_behaviour(offline_cli, tmp_path, capsys):
+    from tinyoraac.training import checkpoint
+    folder = tmp_path / "run"
+    _finished_run(folder)
+    (folder / "results.json").unlink()
+    (folder / checkpoint.FILE).write_bytes(b"")                        # an interrupted run
+    assert offline_cli.main(["--out", str(folder)]) == 0                # started afresh, saying so
+    assert "holds a checkpoint of an earlier run; starting afresh" in capsys.readouterr().err
+    assert offline_cli.main(["--out", str(folder), "--resume"]) == 0    # or continued
+    assert [resume for _, resume in offline_cli.calls] == [False, True]
+
+
+# ------------------------------------------------------------------------------------------ a batch the data cannot give
+@pytest.mark.parametrize("module, argv", [
+    ("offline", ["--data-size", "500", "--set", "batch_size=100000"]),
+    ("table", ["--rows", "O-D4PG", "--data-size", "500", "--set", "batch_size=100000"]),
+])
+def test_a_batch_larger_than_the_dataset_is_a_usage_error_before_any_work(module, argv, tmp_path, monkeypatch,
+                                                                          capsys):
+    import importlib
+    main = importlib.import_module(f"tinyoraac.{module}")
+    monkeypatch.setattr(main, "run", lambda *a, **k: pytest.fail("the work started"))
+    monkeypatch.setenv("TINYORAAC_CACHE", str(tmp_path / "cache"))
+    assert main.main(argv + ["--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "batch_size 100000 is larger than the dataset (500 transitions); lower " \
+        "batch_size to at most 500 or raise data_size" in err, err
+    assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()

@@ -17,6 +17,7 @@ if __name__ == "__main__":
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -44,7 +45,9 @@ def parser() -> argparse.ArgumentParser:
                         "runs/offline/DATASET/ROW/seedN)")
     p.add_argument("--resume", action="store_true",
                    help="continue the interrupted run saved in --out, with its saved settings (an error if there "
-                        "is none)")
+                        "is none; a finished run is left as it is)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the finished run in --out (without it, a folder holding results.json is refused)")
     p.add_argument("--checkpoint-every", type=int, default=1000, metavar="STEPS",
                    help="save the training state every this many steps (default 1000)")
     cli.add_cache(p)
@@ -63,7 +66,10 @@ def setup(argv=None) -> tuple[OfflineConfig, Path, argparse.Namespace]:
         if a.resume:
             if a.out is None:
                 raise cli.UsageError("--resume continues the run saved in --out: give --out DIR")
-            if not checkpoint.exists(a.out):
+            if a.force:
+                raise cli.UsageError("--resume continues an unfinished run and --force replaces a finished one: "
+                                     "give one of them")
+            if not checkpoint.exists(a.out) and not (Path(a.out) / "results.json").is_file():
                 raise cli.nothing_to_resume(a.out, f"checkpoint ({checkpoint.FILE})")
             cfg = saved_config(a.out)
             differ = {k: v for k, v in {**typed, **({"agent": agent} if a.set else {})}.items()
@@ -75,23 +81,39 @@ def setup(argv=None) -> tuple[OfflineConfig, Path, argparse.Namespace]:
         else:
             cfg = OfflineConfig(**typed, agent=agent)
         out = cli.check_out(a.out or f"runs/offline/{cfg.dataset}/{label(cfg)}/seed{cfg.seed}")
+        if (out / "results.json").is_file() and not a.resume and not a.force:
+            raise cli.UsageError(f"--out {out} holds a finished run ({out}/results.json); add --force to replace "
+                                 "it, or give another --out")
         cli.use_cache(a.cache)
     return cfg, out, a
 
 
 def _main(argv=None) -> int:
     cfg, out, a = setup(argv)
+    if a.resume and (out / "results.json").is_file():      # finished: nothing to continue, nothing is written
+        _show(json.loads((out / "results.json").read_text()))
+        print(f"{PROG}: the run in {out} is finished ({out}/results.json): nothing to resume, nothing was written "
+              "(to run it again, use --force instead of --resume)", file=sys.stderr)
+        return 0
+    if a.force:                                            # the finished run goes; no mix of two runs is left
+        for name in ("results.json", "final.npz", "selected.npz"):
+            (out / name).unlink(missing_ok=True)
     if not a.resume and checkpoint.exists(out):
         print(f"{PROG}: {out} holds a checkpoint of an earlier run; starting afresh (to continue it instead, add "
               f"--resume)", file=sys.stderr)
     res = run(cfg, out, checkpoint_every=a.checkpoint_every, resume=a.resume)
+    _show(res)
+    print(f"wrote {out}/results.json ({res['runtime_s']:.0f} s)")
+    return 0
+
+
+def _show(res: dict) -> None:
+    """The selected and the final policy's numbers of a run's results."""
     for key in ("selected", "final"):
         m = res[key]
         print(f"{key:>8}: CVaR_0.1 {m['cvar_0.1']:8.1f}  mean {m['mean']:8.1f}  duration {m['duration']:6.1f}"
               + (f"  risky fraction {m['risky_fraction']:.3f}" if "risky_fraction" in m else "")
               + (f"  (step {m['step']})" if "step" in m else ""))
-    print(f"wrote {out}/results.json ({res['runtime_s']:.0f} s)")
-    return 0
 
 
 def main(argv=None) -> int:

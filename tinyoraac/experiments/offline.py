@@ -65,9 +65,12 @@ class OfflineConfig:
             raise TinyOraacError("eval_episodes and final_episodes must be at least 1")
         if ALGORITHMS[self.algo].config:  # every agent setting, before any data is made
             try:
-                self.agent_config()
+                batch = self.agent_config().batch_size
             except TypeError as e:
                 raise TinyOraacError(f"a setting in {sorted(self.agent)} is not one of {self.algo}'s: {e}") from None
+            if batch > self.data_size:  # the dataset has exactly data_size transitions: known before it is made
+                raise TinyOraacError(f"batch_size {batch} is larger than the dataset ({self.data_size} transitions); "
+                                     f"lower batch_size to at most {self.data_size} or raise data_size")
 
     @property
     def default_lam(self) -> float:
