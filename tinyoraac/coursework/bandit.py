@@ -8,7 +8,7 @@ the action a ∈ [−1, 1] sets w = (a + 1)/2 ∈ [0, 1], the share put on a ris
 Every transition is terminal, so the return is the reward. The mean 1 + 0.9w is best at a = +1 (risky); the
 CVaR_0.1 ≈ 1 − 9w is best at a = −1 (safe). Behaviour actions are uniform on [−1, 1], so the data covers both.
 
-With a distortion β the actor maximises E_u[Z(a; β(u))] (eq. 4). The risky lever's quantile function is −8
+With a distortion β the actor maximises E_u[Z(a; β(u))] (paper eq. 6). The risky lever's quantile function is −8
 below τ = 0.1 and 3 above, so at w = 1 the distorted value is 3 − 11·P_u(β(u) < 0.1), against ≈ 1 at w = 0:
 a β that puts weight P_u(β(u) < 0.1) > 2/11 ≈ 0.18 on the worst 10% of outcomes prefers the safe side.
 CVaR_0.1 puts weight 1 there, the mean 0.1, an "upper tail" CVaR (τ ∈ [0.9, 1]) 0.

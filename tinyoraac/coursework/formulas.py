@@ -6,7 +6,7 @@ solution passes only if it computes the formula; the stored ``reference.json`` (
 the papers in float64 with the standard library (``statistics.NormalDist`` for Φ and Φ⁻¹), independently of
 ``tinyoraac.distortions``:
 
-* CVaR_α, Acerbi's formula (paper eq. 5):  β(u) = α·u,                              α ∈ (0, 1];
+* CVaR_α, Acerbi's formula (paper eq. 7):  β(u) = α·u,                              α ∈ (0, 1];
 * Wang (2000):                            β(u) = Φ(Φ⁻¹(u) + η), β(0) = 0, β(1) = 1,  η real;
 * CPW (Tversky & Kahneman 1992):          β(u) = u^η / (u^η + (1 − u)^η)^(1/η),     η ≳ 0.28 (monotone).
 

@@ -7,7 +7,7 @@ import numpy as np
 
 
 def cvar(u, alpha=0.1):
-    """CVaR_α by Acerbi's formula (paper eq. 5): the actor's τ_k = β(u_k) should cover the worst α of outcomes.
+    """CVaR_α by Acerbi's formula (paper eq. 7): the actor's τ_k = β(u_k) should cover the worst α of outcomes.
 
     u: NumPy array of any shape, values in [0, 1]. Returns τ, same shape, values in [0, 1], non-decreasing in u.
     alpha: the CVaR level in (0, 1]; alpha = 1 is the mean.

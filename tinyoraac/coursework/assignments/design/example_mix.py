@@ -1,8 +1,8 @@
 """A worked example for the design assignment (notebook 04): p·mean + (1 − p)·CVaR_α as a distortion.
 
 Both terms are expectations of the quantile function over a distribution of levels τ: τ ~ U(0, 1) for the
-mean, τ ~ U(0, α) for CVaR_α (Acerbi, paper eq. 5). The mixture draws τ from the mixture of the two, whose CDF
-is G(t) = p·t + (1 − p)·min(t/α, 1); since the actor draws τ = β(u) with u ~ U(0, 1) (eq. 4), β is the inverse
+mean, τ ~ U(0, α) for CVaR_α (Acerbi, paper eq. 7). The mixture draws τ from the mixture of the two, whose CDF
+is G(t) = p·t + (1 − p)·min(t/α, 1); since the actor draws τ = β(u) with u ~ U(0, 1) (eq. 6), β is the inverse
 of G: piecewise linear, with a knee at u = G(α) = pα + 1 − p. (β(u) = p·u + (1 − p)·α·u is *not* the mixture:
 it is CVaR at level p + (1 − p)α.)
 
