@@ -133,7 +133,7 @@ for name, beta in curves.items():
     print(f"{name:15s} {np.mean(beta(mid)):10.3f} {bandit.tail_weight(beta):14.3f} {bandit.expected_choice(beta):>18s}")"""),
     md("""## 6. Train the car with it
 
-The car (Section 5.1): reaching the goal pays 370, every step costs 10, and driving faster than 1 risks a fine
+The car (Section 4.1): reaching the goal pays 370, every step costs 10, and driving faster than 1 risks a fine
 of 25 with probability 0.2. In the paper (Table 2) the risk-neutral D4PG speeds (13 risky steps of 24) and RAAC
 with CVaR_0.1 stays under the limit (0 risky steps of 33). `car.run` is what `python -m tinyoraac.car` calls;
 RAAC takes any distortion. Below: RAAC with `neutral` (β(u) = u: this is D4PG, the same agent with the mean

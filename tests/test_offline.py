@@ -252,7 +252,7 @@ def test_the_shipped_summary_holds_table_1_and_a_sweep_of_ones_own_takes_its_pla
     (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": metrics,
                                                      "final": metrics}))
     cells, source = results.table1(["hopper-medium"], tmp_path / "mine")
-    assert source == f"the runs finished in {tmp_path / 'mine'}"
+    assert source == f"the runs finished in {results.shown(tmp_path / 'mine')}"   # relative to the working dir
     assert cells["hopper-medium"]["Behavior"]["summary"]["mean"]["mean"] == 2.0
     old = table.make_jobs(["hopper-medium"], ["Behavior"], [0], tmp_path / "old")[0][2]   # made with other settings
     old.mkdir(parents=True)

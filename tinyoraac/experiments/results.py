@@ -10,6 +10,7 @@ every seed's selected and final metrics and their mean (std). It was made by
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from . import table
@@ -25,13 +26,21 @@ def shipped() -> dict:
 def table1(datasets, sweep="runs/table", rows=None) -> tuple[dict, str]:
     """``({dataset: {row: cell}}, where it came from)`` for ``datasets``, cells as ``table.collect`` makes them:
     from the runs finished in ``sweep`` with today's settings if it holds any of these datasets' runs, else from
-    the shipped summary."""
+    the shipped summary. The description names ``sweep`` relative to the working directory (``shown``)."""
     jobs = table.make_jobs(datasets, rows or list(table.ROWS), table.SweepConfig.seeds, Path(sweep))
     own = table.collect(table.current(jobs))    # runs made with today's settings only
     if any(own.get(name) for name in datasets):
-        return own, f"the runs finished in {sweep}"
+        return own, f"the runs finished in {shown(sweep)}"
     summary = shipped()
     cells = {name: {row: cell for row, cell in summary["datasets"][name]["algorithms"].items()
                     if rows is None or row in rows}
              for name in datasets if name in summary["datasets"]}
     return cells, f"the shipped summary of the full sweep ({SHIPPED.name}: {summary['command']})"
+
+
+def shown(path) -> str:
+    """``path`` relative to the working directory, as a notebook prints it: no machine's absolute path in an output."""
+    try:
+        return os.path.relpath(path)
+    except ValueError:   # on another drive (Windows): its last part
+        return Path(path).name
