@@ -169,3 +169,37 @@ def test_export_command(tmp_path, capsys, monkeypatch):
     assert cli.main(["export", "halfcheetah-expert", "--data-size", "400", "--workers", "1", "--out",
                      str(tmp_path)]) == 2
     assert "is a folder" in capsys.readouterr().err
+
+
+def test_minari_export_says_how_to_load_it_and_force_replaces_it(ds, tmp_path, capsys, monkeypatch):
+    """After writing, the command prints the MINARI_DATASETS_PATH to set and the minari.load_dataset call; an
+    existing dataset is refused without --force and replaced with it (the old one put back if writing fails)."""
+    minari = pytest.importorskip("minari")
+    size, dataset_id = len(ds["rewards"]), export.minari_id(ds)
+    monkeypatch.setattr(cli, "load", lambda *a, **k: ds)
+    argv = ["export", "hopper-medium", "--format", "minari", "--out", str(tmp_path), "--data-size", str(size),
+            "--data-seed", "3"]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"to load it: export MINARI_DATASETS_PATH={tmp_path.resolve()}\n" in out
+    assert f"import minari; dataset = minari.load_dataset('{dataset_id}')" in out
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path.resolve()))      # what the message says works
+    assert minari.load_dataset(dataset_id).total_steps == size
+    assert cli.main(argv) == 2                                          # refused without --force, in one line
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "already exists" in err and "add --force to replace it" in err
+    folder = export.existing_minari(dataset_id, tmp_path)
+    (folder / "mark").write_text("the old dataset")
+
+    def broken(*a, **k):
+        raise OSError("disk full")
+    monkeypatch.setattr(minari, "create_dataset_from_buffers", broken)
+    with pytest.raises(OSError, match="disk full"):
+        export.to_minari(ds, tmp_path, force=True)
+    assert (folder / "mark").read_text() == "the old dataset"                # put back, nothing half-written
+    assert not [p for p in folder.parent.iterdir() if p.name.startswith(".")]   # and no copy left aside
+    monkeypatch.undo()
+    monkeypatch.setattr(cli, "load", lambda *a, **k: ds)
+    assert cli.main(argv + ["--force"]) == 0 and "minari ->" in capsys.readouterr().out
+    assert not (folder / "mark").exists() and not [p for p in folder.parent.iterdir() if p.name.startswith(".")]
+    assert_same(data.load_minari(folder), ds)

@@ -209,3 +209,73 @@ def test_a_batch_larger_than_the_dataset_is_a_usage_error_before_any_work(module
     assert err.count("\n") == 1 and "batch_size 100000 is larger than the dataset (500 transitions); lower " \
         "batch_size to at most 500 or raise data_size" in err, err
     assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------------------------ python -m tinyoraac
+def test_python_m_tinyoraac_lists_the_commands_and_each_one_runs(tmp_path):
+    import importlib.util
+    from tinyoraac import __main__ as top
+    out = subprocess.run([sys.executable, "-m", "tinyoraac"], capture_output=True, text=True, env=ENV, cwd=tmp_path,
+                         timeout=60)
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0].startswith("usage: python -m tinyoraac.COMMAND")
+    listed = [line.split()[0] for line in lines[lines.index("commands:") + 1:]]
+    assert listed == ["car", "car_exact", "offline", "table", "budget", "owcpg", "data", "behavior", "coursework"]
+    for name in listed:                                  # a module python -m runs: a file, or a package's __main__
+        spec = importlib.util.find_spec(f"tinyoraac.{name}")
+        assert spec is not None and (spec.submodule_search_locations is None
+                                     or importlib.util.find_spec(f"tinyoraac.{name}.__main__")), name
+    assert top.main(["car", "--quick"]) == 2 and top.main(["--help"]) == 0
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["car", "--quick"], "python -m tinyoraac: error: car is a module of its own: run python -m tinyoraac.car --quick"),
+    (["cars"], "python -m tinyoraac: error: unknown command 'cars'; the commands are modules, python -m "
+               "tinyoraac.COMMAND with COMMAND one of car, car_exact, offline"),
+])
+def test_python_m_tinyoraac_with_a_command_says_which_module_to_run(argv, line, capsys):
+    from tinyoraac import __main__ as top
+    assert top.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(line) and err.count("\n") == 1
+
+
+# ------------------------------------------------------------------------------------------ one style of help
+def _all_parsers():
+    """Every command's parser and its subcommands' parsers."""
+    import argparse
+    import importlib
+
+    def walk(p):
+        yield p
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    yield from walk(sub)
+    for name in ("car", "car_exact", "offline", "table", "budget", "owcpg", "data.cli", "data.ship",
+                 "coursework.__main__"):
+        yield from walk(importlib.import_module(f"tinyoraac.{name}").parser())
+
+
+def test_every_help_says_default_one_way_and_shows_no_double_backticks(monkeypatch):
+    import re
+    monkeypatch.setenv("COLUMNS", "10000")
+    progs = []
+    for p in _all_parsers():
+        text = p.format_help()
+        progs.append(p.prog)
+        assert "``" not in text, (p.prog, [line for line in text.splitlines() if "``" in line])
+        odd = re.findall(r".{0,30}(?:\(default(?!: )|[;,(]\s*default\s).{0,20}", text)
+        assert not odd, (p.prog, odd)                        # "(default: X)", never "(default X)" or "; default X"
+    assert len(progs) == 14 and "python -m tinyoraac.behavior train" in progs
+
+
+def test_behavior_train_writes_to_a_folder_of_the_users_by_default(monkeypatch):
+    import tinyoraac
+    from tinyoraac.data import ship
+    monkeypatch.setenv("COLUMNS", "10000")
+    assert ship.parser().parse_args(["train", "hopper"]).out == "runs/behavior"
+    train = next(p for p in _all_parsers() if p.prog == "python -m tinyoraac.behavior train")
+    assert "(default: runs/behavior, in the working folder;" in " ".join(train.format_help().split())
+    assert Path(tinyoraac.__file__).parent.resolve() not in Path("runs/behavior").resolve().parents

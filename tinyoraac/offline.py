@@ -41,7 +41,7 @@ def parser() -> argparse.ArgumentParser:
                    help="a field of the algorithm's Config, converted by its type, e.g. --set gamma=0.9 "
                         "--set actor_hidden=[32,32] (repeatable)")
     p.add_argument("--out", default=None, metavar="DIR",
-                   help="where the run writes run.json, checkpoints and results (default "
+                   help="where the run writes run.json, checkpoints and results (default: "
                         "runs/offline/DATASET/ROW/seedN)")
     p.add_argument("--resume", action="store_true",
                    help="continue the interrupted run saved in --out, with its saved settings (an error if there "
@@ -49,7 +49,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace the finished run in --out (without it, a folder holding results.json is refused)")
     p.add_argument("--checkpoint-every", type=int, default=1000, metavar="STEPS",
-                   help="save the training state every this many steps (default 1000)")
+                   help="save the training state every this many steps (default: 1000)")
     cli.add_cache(p)
     return p
 

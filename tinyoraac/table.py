@@ -51,19 +51,20 @@ def parser() -> argparse.ArgumentParser:
                    help="an agent setting for every run, converted by its type, e.g. --set batch_size=64 "
                         "--set actor_hidden=[32,32] (repeatable; the runs go to their own folders)")
     p.add_argument("--out", default=SweepConfig.out, metavar="DIR",
-                   help=f"where the runs, table.md and table.json go (default {SweepConfig.out})")
+                   help=f"where the runs, table.md and table.json go (default: {SweepConfig.out})")
     p.add_argument("--resume", action="store_true",
                    help="continue the sweep saved in --out (running the same command again does so too; with "
                         "--resume it is an error when --out holds none of its runs)")
     p.add_argument("--report-only", action="store_true", help="run nothing: the table of the runs finished so far")
     p.add_argument("--no-figures", action="store_true", help="write the table only")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
-                   help="where the runs go: a local process pool of --workers (default) or a Dask cluster")
+                   help="where the runs go: local, a process pool of --workers, or dask, the workers of a Dask "
+                        "scheduler (default: local)")
     p.add_argument("--address", metavar="tcp://HOST:PORT", help="the Dask scheduler (with --executor dask)")
     p.add_argument("--scheduler-file", metavar="PATH",
                    help="or the file the scheduler wrote (dask scheduler --scheduler-file PATH; SLURM set-ups)")
     p.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
-                   help="how long to try to reach the scheduler (default 10)")
+                   help="how long to try to reach the scheduler (default: 10)")
     cli.add_cache(p)
     return p
 

@@ -37,7 +37,7 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=cli.typed(int, bound=0), default=None,
                    help="repeat a grading run: the seed its report printed (≥ 0; default: drawn fresh)")
     g.add_argument("--timeout", type=float, default=TIMEOUT,
-                   help=f"seconds the student's process may take for the import and all calls (default {TIMEOUT:g})")
+                   help=f"seconds the student's process may take for the import and all calls (default: {TIMEOUT:g})")
     return p
 
 

@@ -5,7 +5,8 @@
     info       a file's metadata
     table      the docs/datasets.md tables: datasets, the per-step trade-off and the reference check (tradeoff.py)
     calibrate  the threshold rule of the -paper variants (stats.calibrate_threshold)
-    export     write a dataset for other tools: --format d4rl (one HDF5 file) or minari (export.py)
+    export     write a dataset for other tools: --format d4rl (one HDF5 file) or minari (export.py; it says how to
+               load what it wrote, and --force replaces a Minari dataset of the same id)
 
 The options speak the language of every command (``lib/cli.py``): ``--data-size`` and ``--data-seed`` as in
 ``offline`` and ``table``, ``--cache DIR`` as ``TINYORAAC_CACHE=DIR`` (the files in ``DIR/datasets``), ``--out``
@@ -41,7 +42,7 @@ class DataOptions:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = cli.Parser(prog=PROG, description="Offline datasets for Section 5.2 (tinyoraac.data)")
+    p = cli.Parser(prog=PROG, description="the offline datasets of Table 1 (the paper's Sections 4.2–4.3)")
     p.add_argument("command", choices=COMMANDS,
                    help="list, make, info, table (the docs/datasets.md tables), calibrate (the threshold rule), "
                         "export (for other tools)")
@@ -49,12 +50,13 @@ def parser() -> argparse.ArgumentParser:
                                            "variants); export takes one dataset name")
     cli.add_fields(p, DataOptions, positive=("data_size", "workers", "episodes"), nonnegative=("data_seed",))
     p.add_argument("--force", action="store_true",
-                   help="make, info, calibrate: regenerate the files even if valid ones exist")
+                   help="make, info, calibrate: regenerate the files even if valid ones exist; export --format "
+                        "minari: replace the Minari dataset of that id in --out")
     p.add_argument("--format", choices=["d4rl", "minari"], default=None,
-                   help="export: D4RL-layout HDF5 (default) or Minari")
+                   help="export: d4rl, one D4RL-layout HDF5 file, or minari, a Minari dataset (default: d4rl)")
     p.add_argument("--out", default=None, metavar="PATH",
-                   help="export: the file (d4rl; default ./NAME.hdf5) or the Minari datasets folder (minari; "
-                        "default $MINARI_DATASETS_PATH or ~/.minari/datasets)")
+                   help="export: the file (d4rl) or the Minari datasets folder (minari) (default: ./NAME.hdf5 for "
+                        "d4rl; $MINARI_DATASETS_PATH, else ~/.minari/datasets, for minari)")
     cli.add_cache(p)
     return p
 
@@ -72,7 +74,7 @@ def _main(argv) -> int:
     if a.command != "export" and (a.out is not None or a.format is not None):
         raise cli.UsageError(f"--out and --format are options of export; {a.command} works in the cache "
                              f"(--cache DIR)")
-    out = _export_out(a.name, a.format or "d4rl", a.out, opts) if a.command == "export" else None
+    out = _export_out(a.name, a.format or "d4rl", a.out, opts, a.force) if a.command == "export" else None
     cli.use_cache(a.cache)   # from here on the cache is $TINYORAAC_CACHE: pass cache=None below
     _run(a, opts, names, out)
     return 0
@@ -98,8 +100,9 @@ def _names(command: str, name: str | None) -> list[str]:
     return [name]
 
 
-def _export_out(name: str, fmt: str, out, opts: DataOptions) -> Path:
-    """Where ``export`` writes, checked before the dataset is loaded or made, with the extra it needs."""
+def _export_out(name: str, fmt: str, out, opts: DataOptions, force: bool = False) -> Path:
+    """Where ``export`` writes, checked before the dataset is loaded or made, with the extra it needs (an
+    existing Minari dataset of the id is refused unless ``force``)."""
     module, extra = {"d4rl": ("h5py", "hdf5"), "minari": ("minari", "minari")}[fmt]
     if importlib.util.find_spec(module) is None:
         raise cli.UsageError(f"--format {fmt} needs {module}: pip install 'tinyoraac[{extra}]'")
@@ -109,7 +112,7 @@ def _export_out(name: str, fmt: str, out, opts: DataOptions) -> Path:
     root = cli.check_out(out or os.environ.get("MINARI_DATASETS_PATH") or Path.home() / ".minari" / "datasets")
     dataset_id = export.dataset_id(name, DATASETS[name].env, opts.data_size, opts.data_seed)
     folder = export.existing_minari(dataset_id, root)
-    if folder is not None:                           # said now, not after the dataset is made
+    if folder is not None and not force:             # said now, not after the dataset is made
         raise cli.UsageError(export.exists_message(dataset_id, folder))
     return root
 
@@ -126,8 +129,9 @@ def _run(a: argparse.Namespace, opts: DataOptions, names: list[str], out: Path |
     if a.command == "export":
         ds = load(names[0], size, seed, None, workers)
         if a.format == "minari":
-            folder = export.to_minari(ds, out)
+            folder = export.to_minari(ds, out, force=a.force)
             print(f"{names[0]}: minari -> {folder} (Minari id {export.minari_id(ds)})")
+            print(export.how_to_load(export.minari_id(ds), out))
         else:
             print(f"{names[0]}: d4rl -> {export.to_d4rl(ds, out)}")
         return

@@ -83,7 +83,17 @@ def existing_minari(dataset_id: str, root=None) -> Path | None:
 
 
 def exists_message(dataset_id: str, folder: Path) -> str:
-    return f"a Minari dataset {dataset_id} already exists in {folder}: delete that folder or pass another --out"
+    return (f"a Minari dataset {dataset_id} already exists in {folder}: add --force to replace it, or pass another "
+            f"--out")
+
+
+def how_to_load(dataset_id: str, root) -> str:
+    """The lines that tell where a written Minari dataset is found and how to load it."""
+    root = Path(root).expanduser().resolve()
+    return (f"to load it: export MINARI_DATASETS_PATH={root}\n"
+            f"            then in Python: import minari; dataset = minari.load_dataset({dataset_id!r})\n"
+            f"            (or tinyoraac.data.load_minari({str(root / dataset_id)!r}) for the dataset as tinyoraac "
+            f"made it)")
 
 
 def to_d4rl(ds: dict, path) -> Path:
@@ -118,8 +128,10 @@ def _episodes(ds: dict) -> list:
     return out
 
 
-def to_minari(ds: dict, root=None) -> Path:
-    """Write ``ds`` as a Minari dataset under ``root`` (default: Minari's); returns the dataset's folder."""
+def to_minari(ds: dict, root=None, force: bool = False) -> Path:
+    """Write ``ds`` as a Minari dataset under ``root`` (default: Minari's); returns the dataset's folder. An
+    existing dataset of that id is refused, or with ``force`` replaced: it is kept aside until the new one is
+    written, and put back if writing fails."""
     try:
         import minari
     except ImportError as e:
@@ -128,8 +140,11 @@ def to_minari(ds: dict, root=None) -> Path:
     dataset_id = minari_id(ds)
     with _minari_root(root):
         folder = Path(minari.storage.get_dataset_path(dataset_id))
-        if folder.exists():
+        old = folder.with_name(f".{folder.name}.replaced-{os.getpid()}")      # the dataset replaced, kept aside
+        if folder.exists() and not force:
             raise TinyOraacError(exists_message(dataset_id, folder))
+        if folder.exists():
+            folder.rename(old)
         try:
             m = ds["metadata"]
             with warnings.catch_warnings():   # Minari's advice to give a code link and an e-mail address
@@ -143,5 +158,8 @@ def to_minari(ds: dict, root=None) -> Path:
             minari.load_dataset(dataset_id).storage.update_metadata({"tinyoraac": json.dumps(m, sort_keys=True)})
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)   # no half-written dataset
+            if old.exists():
+                old.rename(folder)                     # and the replaced one back
             raise
+        shutil.rmtree(old, ignore_errors=True)
     return folder

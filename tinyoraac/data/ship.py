@@ -79,8 +79,11 @@ HELP = {"speed_lo": "the lowest target speed v* of a speed-knob policy (with --s
         "speed_hi": "> 0: the policy takes a target speed v* in [speed_lo, speed_hi] as an extra input and is "
                     "rewarded for tracking it (a speed knob; see ars.rollout)"}           # spans two lines
 
+OUT = "runs/behavior"      # train's --out: a folder of the user's, not the installed package's
+
+
 def parser() -> argparse.ArgumentParser:
-    p = cli.Parser(prog=PROG, description=__doc__.split("\n")[0])
+    p = cli.Parser(prog=PROG, description="train the behaviour policies of the datasets (ARS), or show one")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,show}", help="what to do")
     t = sub.add_parser("train", help="train ARS and save ENV-medium.npz and ENV-expert.npz (or --gait NAME.npz)",
                        description="Train ARS (options: ARSConfig, defaults: the env's PRESETS) and save the "
@@ -89,9 +92,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("env", choices=sorted(ENV_IDS), help="the environment")
     cli.add_fields(t, ARSConfig, names=FIELDS, positive=POSITIVE, nonnegative=NONNEGATIVE)
     _preset_defaults(t)
-    t.add_argument("--out", default=str(POLICY_DIR), metavar="DIR",
-                   help="folder for the policy .npz files; the run's checkpoints go in OUT/checkpoints/ "
-                        "(default: the package's policies folder)")
+    t.add_argument("--out", default=OUT, metavar="DIR",
+                   help="folder for the policy .npz files; the run's checkpoints go in OUT/checkpoints/ (default: "
+                        f"{OUT}, in the working folder; the shipped policies the datasets use are in {POLICY_DIR})")
     t.add_argument("--resume", action="store_true",
                    help="continue the interrupted run of the same command, saved in OUT/checkpoints/")
     t.add_argument("--gait", default=None, metavar="NAME", help="save only the best snapshot, as NAME.npz")
@@ -145,7 +148,7 @@ def _main(argv) -> int:
         m = res[name]
         print(f"{name}: return {m['return_mean']:.1f} ± {m['return_std']:.1f} "
               f"(iteration {m['iteration']}, {m['env_steps']} steps)")
-    print(f"{res['seconds']:.0f} s")
+    print(f"{res['seconds']:.0f} s; the policies are in {out} (show one with: {PROG} show {out}/NAME.npz)")
     return 0
 
 

@@ -41,7 +41,11 @@ class UsageError(TinyOraacError):
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse's parser whose usage errors are one line, ``prog: error: ... (see prog --help)``, exit 2."""
+    """argparse's parser whose usage errors are one line, ``prog: error: ... (see prog --help)``, exit 2, and
+    whose description may be a docstring's first line: shown without its reStructuredText double backticks."""
+
+    def __init__(self, *args, description: str | None = None, **kwargs):
+        super().__init__(*args, description=description and description.replace("``", ""), **kwargs)
 
     def error(self, message: str) -> typing.NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -259,7 +263,7 @@ def use_cache(folder) -> None:
 
 def add_cache(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cache", metavar="DIR", default=None,
-                        help="the cache folder, as $TINYORAAC_CACHE (datasets in DIR/datasets; default "
+                        help="the cache folder, as $TINYORAAC_CACHE, datasets in DIR/datasets (default: "
                              "$TINYORAAC_CACHE, else ~/.cache/tinyoraac)")
 
 
