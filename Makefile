@@ -1,5 +1,5 @@
 # tinyoraac: every target installs what is missing into .venv first, then runs.
-# BLAS is pinned to one thread for tests (shared 2-core machines; see README).
+# BLAS is pinned to one thread for tests (shared 2-core machines; see docs/reliability.md).
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 car: $(STAMP)            ## the main job: Table 2 on the car (about 5½ minutes)
 	$(ONE_THREAD) $(PY) -m tinyoraac.car $(ARGS)
 
-# test processes (pytest-xdist); 0: the suite in this one process (README, Tests)
+# test processes (pytest-xdist); 0: the suite in this one process (docs/reliability.md, Tests)
 JOBS   ?= 0
 
 test: $(STAMP)           ## the test suite, as CI runs it (JOBS=2: two test processes, one BLAS thread each)

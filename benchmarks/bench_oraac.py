@@ -32,9 +32,9 @@ SIZES = {"paper": "paper (critic 256, actor 400-300-300, VAE 750-750, B=256)",
          "cpu-b64": "CPU default, B=64",
          "cpu-half": "half nets (critic 32, actor 32-32, VAE 128-128, B=256)",
          "cpu-half-b64": "half nets, B=64"}
-# the size study's settings (README "CPU budget"): oraac.Config overrides of the "cpu" preset
+# the size study's settings (docs/results.md, "The CPU budget"): oraac.Config overrides of the "cpu" preset
 HALF = dict(critic_width=32, actor_hidden=(32, 32), vae_hidden=(128, 128))
-VARIANTS = {"cpu-n16-b128": dict(critic_merge=16, batch_size=128),   # the recipe that halves the sweep (README)
+VARIANTS = {"cpu-n16-b128": dict(critic_merge=16, batch_size=128),   # the recipe that halves the sweep (docs/speed.md)
             "cpu-b64": dict(batch_size=64), "cpu-half": HALF, "cpu-half-b64": dict(HALF, batch_size=64)}
 
 

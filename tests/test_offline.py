@@ -93,7 +93,7 @@ def test_raac_and_o_d4pg_configs():
 
 @pytest.mark.parametrize("algo", ["oraac", "o-d4pg", "raac", "vae"])
 def test_the_cpu_preset_keeps_table_1s_recipe_and_set_gives_the_cheaper_one(algo):
-    """Table 1 was made with B = 256 and a d-wide critic merge; the recipe that halves the sweep (README, Speed) is
+    """Table 1 was made with B = 256 and a d-wide critic merge; the recipe that halves the sweep (docs/speed.md) is
     ``--set critic_merge=16 --set batch_size=128``, and the paper preset keeps its own sizes."""
     cfg = offline.OfflineConfig(algo=algo).agent_config()
     assert (cfg.critic_merge, cfg.batch_size, cfg.gamma, cfg.vae_hidden) == (None, 256, 0.9, (256, 256))

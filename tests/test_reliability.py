@@ -4,7 +4,7 @@ Part 1 — interruptions: SIGKILL at a random step, then ``--resume``, ends with
 uninterrupted run; Ctrl-C saves and says how to resume (in a sweep, Part 4: every running job, and no other
 starts); a killed writer never leaves a half-written file.
 Part 2 — divergence: a NaN or inf stops the run naming the network, the step and the last checkpoint.
-Part 3 — THE CATALOGUE of bad inputs (counted in the README): each case gets a clear error that names the
+Part 3 — THE CATALOGUE of bad inputs (counted in docs/reliability.md): each case gets a clear error that names the
 problem, never a traceback from deep inside NumPy. Here: datasets, distortions, disks, and the ``offline`` and
 ``table`` commands; the other seven commands' wrong invocations are catalogued beside their command line, in
 ``tests/test_cli_car.py`` (car, car_exact, owcpg, budget) and ``tests/test_cli_data.py`` (data, behavior,

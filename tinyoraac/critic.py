@@ -11,7 +11,7 @@ Paper Section 3.1 and Appendix "Critic architecture":
 The appendix gives m_sa "a single hidden layer with n = 16 units" and ψ_τ: R → R^n, so the product lives in
 R^16 (``merge=16``, the ``paper`` preset). ``merge=None`` makes it d wide instead, as tinyoraac's CPU preset
 does (the setting its published results were made with); the per-τ arrays are then (B, N, d), 4× larger at
-d = 64 (README, Speed, measures what n = 16 would save, and what it changes).
+d = 64 (docs/speed.md measures what n = 16 would save, and what it changes).
 
 Speed: the (s, a) embedding u₁ is computed **once per sample** (B, d) and broadcast over the N quantile
 levels, never tiled to B·N rows as in the authors' code. That alone halves the cost of an update. Differentiated

@@ -1,4 +1,4 @@
-"""``python -m tinyoraac.offline``: one offline MuJoCo run of Section 5.2 (train, select, evaluate, write results).
+"""``python -m tinyoraac.offline``: one offline MuJoCo run of Section 4.2 (train, select, evaluate, write results).
 
     python -m tinyoraac.offline --dataset hopper-medium --algo oraac --distortion cvar:0.1 --seed 0
     python -m tinyoraac.offline --dataset hopper-medium --set batch_size=64 --out runs/mine

@@ -9,7 +9,7 @@ One update (Algorithm 1, one iteration of the loop) on a batch of B transitions 
   4. soft updates w' ← μw + (1 − μ)w', θ' ← μθ + (1 − μ)θ'.
 With ``actor_every`` = k > 1, steps 3 and θ' run on every k-th update only (TD3's delayed policy updates).
 
-The family, by configuration (Section 3.4 and 5):
+The family, by configuration (Section 3.4 and 4):
   * O-RAAC  = the above with a risk distortion, e.g. ``cvar:0.1``;
   * O-D4PG  = O-RAAC with the neutral distortion (BCQ with a distributional critic);
   * RAAC    = no VAE, the actor is a plain deterministic policy, λ = 1 (``use_vae=False``);
@@ -55,7 +55,7 @@ class Config(PerturbationConfig):
         "authors-hopper": dict(critic_width=128, critic_merge=16, actor_hidden=(400, 300, 300),
                                vae_hidden=(750, 750), batch_size=128),
     }
-    ALGOS = {  # the family of Section 5.2
+    ALGOS = {  # the family of Section 4.2
         "oraac": {}, "o-d4pg": dict(distortion="neutral"),
         "raac": dict(use_vae=False, lam=1.0), "vae": dict(imitation_only=True),
     }

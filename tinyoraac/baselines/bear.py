@@ -1,5 +1,5 @@
 """BEAR (Kumar, Fu, Soh, Tucker & Levine, NeurIPS 2019, "Stabilizing Off-Policy Q-Learning via Bootstrapping
-Error Reduction"): the risk-neutral offline baseline of Table 1 (O-RAAC paper Section 5.2, "Benchmarks").
+Error Reduction"): the risk-neutral offline baseline of Table 1 (O-RAAC paper Section 4.2, "Benchmarks").
 
     python -m tinyoraac.offline --dataset hopper-medium --algo bear --seed 0
 

@@ -1,6 +1,6 @@
 """WCPG (Tang, Zhang & Salakhutdinov 2020, "Worst cases policy gradients"): a Gaussian-return baseline.
 
-The paper's competitor in Section 5.1. Instead of the whole return distribution Z, the critic learns its first
+The paper's competitor in Section 4.1. Instead of the whole return distribution Z, the critic learns its first
 two moments by their Bellman equations (Tang et al. 2020, eq. 4-5; Sobel 1982):
 
     Q(s, a) = E[r + γ Q(s', a')],     M(s, a) = E[r² + 2γ r Q(s', a') + γ² M(s', a')]      (a' = π'(s'))

@@ -1,4 +1,4 @@
-"""Offline datasets for Section 5.2: made locally with the shipped behaviour policies, or read from D4RL/Minari.
+"""Offline datasets for Section 4.2: made locally with the shipped behaviour policies, or read from D4RL/Minari.
 
 ``from tinyoraac import data`` gives the functions a user needs, from the files below, each of which imports
 only the ones above it in this list:

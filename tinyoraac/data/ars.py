@@ -1,6 +1,6 @@
 """Behaviour policies trained by the project: Augmented Random Search (Mania, Guy & Recht 2018), NumPy only.
 
-The paper's offline experiments (Section 5.2) use D4RL's *medium* and *expert* data, which were collected with
+The paper's offline experiments (Section 4.2) use D4RL's *medium* and *expert* data, which were collected with
 SAC policies. D4RL needs mujoco-py and downloads at run time, so tinyoraac trains its own behaviour policies
 with ARS V2-t and ships them under ``tinyoraac/policies/``:
 

@@ -1,4 +1,4 @@
-"""Readers for real D4RL and Minari files, relabelled with the paper's stochastic reward (Section 5.2).
+"""Readers for real D4RL and Minari files, relabelled with the paper's stochastic reward (Section 4.2).
 
 Both return a dataset in the schema of ``tinyoraac.data`` (``schema.py``) (``rewards`` = one stochastic realization,
 ``rewards_bar`` = the file's reward, ``risky``) and pass it through ``validate``. h5py is an optional

@@ -4,7 +4,7 @@
   into chunks of 200 (HalfCheetah) / 500 (Hopper, Walker2d) steps, sample the stochastic reward once, bootstrap
   the chunk returns into 10 data sets, report mean and CVaR_0.1 with their std over the bootstrap.
 - ``calibrate_threshold`` is the rule behind the thresholds in ``envs.mujoco.DATASETS``: keep the paper's
-  threshold when it puts 25–90 % ("roughly 30–90 %") of the transitions in the risky region (the paper's premise, Section 5.2:
+  threshold when it puts 25–90 % ("roughly 30–90 %") of the transitions in the risky region (the paper's premise, Section 4.2:
   "most of the support of the data set lies in the risky region"); otherwise use the median of the risk
   variable over ``next_observations`` (half of the data risky), rounded (0.01 rad / 0.1 m/s).
 - the trade-off checks (does a risky step pay on average and cost in the tail? does the riskier behaviour have

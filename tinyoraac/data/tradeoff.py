@@ -1,6 +1,6 @@
 """Is there a choice between risk and return? The two checks every dataset of Table 1 passes before any learning.
 
-The paper's effect (O-RAAC above O-D4PG in CVaR_0.1, Section 5.2) needs data in which a risk-neutral and a
+The paper's effect (O-RAAC above O-D4PG in CVaR_0.1, Section 4.2) needs data in which a risk-neutral and a
 risk-averse agent would choose differently: risky behaviour that pays **on average** but costs **in the tail**.
 Otherwise avoiding the risk is also the mean's optimum, and the comparison is a tie.
 

@@ -1,6 +1,6 @@
-"""The paper's stochastic-reward MuJoCo tasks (Section 5.2) as gymnasium wrappers, and the one penalty function.
+"""The paper's stochastic-reward MuJoCo tasks (Section 4.2) as gymnasium wrappers, and the one penalty function.
 
-    R = r̄ − c · 1{x > x̄} · B_p        (the paper's form, eq. 1's reward; B_p a Bernoulli(p) draw)
+    R = r̄ − c · 1{x > x̄} · B_p        (the paper's form, Section 4.2's rewards; B_p a Bernoulli(p) draw)
 
 The paper's risk variables x are the forward velocity v = qvel[0] for HalfCheetah and the torso pitch |θ| =
 |qpos[2]| for Hopper and Walker2d, with p = 0.1. Two designs use that form (docs/datasets.md, "The risk design"):
@@ -73,7 +73,7 @@ class RiskSpec:
 
 
 def paper_risk(env: str, level: str = "medium") -> RiskSpec:
-    """The paper's reward parameters (Section 5.2) for ``env`` and ``level`` ("medium" or "expert")."""
+    """The paper's reward parameters (Section 4.2) for ``env`` and ``level`` ("medium" or "expert")."""
     if env == "halfcheetah":
         return RiskSpec(VELOCITY_INDEX[env], 4.0 if level == "medium" else 10.0, 70.0, name="forward velocity")
     if env == "hopper":

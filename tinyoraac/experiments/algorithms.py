@@ -16,9 +16,9 @@ from .. import distortions, oraac
 from ..agent import Agent
 from ..baselines import bear, wcpg
 
-# The CPU budget found by the study in README ("Offline MuJoCo"); "paper" is the Appendix's. The paper's critic merge
+# The CPU budget found by the study in docs/results.md ("The CPU budget"); "paper" is the Appendix's. The paper's critic merge
 # n = 16 with B = 128 (``--set critic_merge=16 --set batch_size=128``) halves Table 1's sweep but did not keep its
-# results (README, Speed: "What would halve the sweep"), so it is not the default.
+# results (docs/speed.md: "What would halve the sweep"), so it is not the default.
 BUDGETS = {
     "cpu": {"steps": 6_000, "agent": dict(gamma=0.9, mu=0.05, vae_hidden=(256, 256))},
     "paper": {"steps": 200_000, "agent": {}},

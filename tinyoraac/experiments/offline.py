@@ -1,4 +1,4 @@
-"""One offline MuJoCo run of Section 5.2: train on a dataset, select a checkpoint, evaluate, write results.
+"""One offline MuJoCo run of Section 4.2: train on a dataset, select a checkpoint, evaluate, write results.
 
 The command is ``python -m tinyoraac.offline`` (``tinyoraac/offline.py``).
 
@@ -77,7 +77,7 @@ class OfflineConfig:
         """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25.
 
         The trade-off datasets all take 0.25, a recipe fixed before their results; the paper's 0.5 applies to the
-        paper-penalty halfcheetah-medium only. The README's "λ ablation on the trade-off data" measures the choice:
+        paper-penalty halfcheetah-medium only. docs/results.md's "λ ablation on the trade-off data" measures the choice:
         on halfcheetah-medium λ = 0.5's final checkpoints fall below the behaviour (final CVaR_0.1 −27 against 78
         at 0.25 and the behaviour's 134), and λ = 0.05 is the best on both datasets measured."""
         return 0.5 if self.dataset == "halfcheetah-medium-paper" else 0.25

@@ -1,4 +1,4 @@
-"""Is O-WCPG's return Gaussian? The evidence behind the paper's explanation of its poor CVaR (Section 5.2).
+"""Is O-WCPG's return Gaussian? The evidence behind the paper's explanation of its poor CVaR (Section 4.2).
 
 O-WCPG, the risk-averse offline baseline of Table 1, is ``baselines.wcpg`` with ``use_vae=True`` ("we augment
 WCPG with a VAE to yield the O-WCPG algorithm"), trained by ``python -m tinyoraac.offline --algo o-wcpg``. The paper
@@ -78,7 +78,7 @@ def return_distribution(state, dataset: str, episodes: int = 100, seed: int = 20
                       f"cvar_{alpha:g}": cvar(G, alpha),
                       "quantiles": {f"{q:g}": float(np.quantile(G, q)) for q in levels}},
         # the Gaussian with the rollouts' own mean and std: its CVaR error is the cost of the Gaussian shape
-        # alone (Section 5.2's "not Gaussian"), apart from the critic's error in estimating μ and σ
+        # alone (Section 4.2's "not Gaussian"), apart from the critic's error in estimating μ and σ
         "matched": {f"cvar_{alpha:g}": float(G.mean() - G.std() * wcpg.cvar_factor(alpha))},
         "ks": ks, "grid": {"x": x, "pdf": pdf},
     }

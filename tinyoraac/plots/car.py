@@ -1,4 +1,4 @@
-"""The car's figures (Section 5.1, Appendix "Car"). Each function takes plain data (arrays, dicts), returns the
+"""The car's figures (Section 4.1, Appendix "Car"). Each function takes plain data (arrays, dicts), returns the
 Figure and, given a ``path``, saves it as a PNG.
 
 * ``trajectories``: the paper's "car_trajs" figure (Appendix "Car"): position, velocity (with the speed limit)

@@ -1,4 +1,4 @@
-"""The offline MuJoCo figures (Section 5.2, Appendix "MuJoCo"), each drawn from plain data.
+"""The offline MuJoCo figures (Section 4.2, Appendix "MuJoCo"), each drawn from plain data.
 
 Every function takes ``runs = {dataset: {row: [results.json of each seed, ...]}}`` (``table.load_runs``),
 returns the Figure and, given a ``path``, saves a PNG. Legends go under the panels (``_legend_below``), so that
@@ -12,7 +12,7 @@ they never cover data; every panel has a title and both axis labels.
   beyond the plotted range are taken out of the edge bins and reported as a percentage;
 * ``lambda_ablation``: CVaR_0.1 of the selected policy against λ per dataset, mean ± std over seeds and every
   seed (figure "lambda_analysis");
-* ``gaussian_vs_empirical``: O-WCPG's learned Gaussian return against its rollouts' returns (Section 5.2's
+* ``gaussian_vs_empirical``: O-WCPG's learned Gaussian return against its rollouts' returns (Section 4.2's
   "possibly because the return distribution is not Gaussian"; takes ``owcpg.return_distribution``'s dict);
 * ``dataset_risk``: a dataset's risk variable and its behaviour's episode returns.
 """
