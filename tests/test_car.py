@@ -29,7 +29,7 @@ def test_dynamics_follow_the_formulas_for_hand_chosen_actions():
     x = v = 0.0
     for a, (obs, *_rest) in zip(actions, out):
         a = min(max(a, -1.0), 1.0)
-        x, v = x + v * 0.1 + 0.5 * a * 0.01, v + a * 0.1        # Section 5.1
+        x, v = x + v * 0.1 + 0.5 * a * 0.01, v + a * 0.1        # Section 4.1
         np.testing.assert_allclose(obs, [x, v], rtol=1e-6, atol=1e-7)
     # by hand: after a = 1, 0.5: x = 0.005 + 0.1·0.1 + 0.5·0.5·0.01 = 0.0175, v = 0.15
     np.testing.assert_allclose(out[1][0], [0.0175, 0.15], rtol=1e-6)

@@ -1,4 +1,4 @@
-"""``python -m tinyoraac.car``: the paper's Table 2 (Section 5.1, off-policy car), RAAC vs D4PG vs WCPG.
+"""``python -m tinyoraac.car``: the paper's Table 2 (Section 4.1, off-policy car), RAAC vs D4PG vs WCPG.
 
 The experiment is ``tinyoraac/experiments/car.py`` (``from tinyoraac import car`` gives its functions too); this
 is its command line, the entry point that sets the process-wide settings first.

@@ -1,4 +1,4 @@
-"""The paper's 1-D car with a random speeding fine (Section 5.1, Appendix "Car"), as a gymnasium Env.
+"""The paper's 1-D car with a random speeding fine (Section 4.1, Appendix "Car"), as a gymnasium Env.
 
 State s = (x, v), action a ∈ [−1, 1] (an acceleration), Δt = 0.1, starting at rest at x = 0:
 
@@ -49,7 +49,7 @@ def dynamics(x, v, a):
 
 
 class CarEnv(gym.Env):
-    """The car of Section 5.1. Observation (x, v) float32; action (1,) in [−1, 1]. Internal state in float64."""
+    """The car of Section 4.1. Observation (x, v) float32; action (1,) in [−1, 1]. Internal state in float64."""
 
     metadata = {"render_modes": []}
 

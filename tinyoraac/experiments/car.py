@@ -1,4 +1,4 @@
-"""The paper's Table 2 (Section 5.1, off-policy car), RAAC vs D4PG vs WCPG.
+"""The paper's Table 2 (Section 4.1, off-policy car), RAAC vs D4PG vs WCPG.
 
 Trains each algorithm on several seeds with ``training.online.train`` (all seeds of an algorithm as one
 ``training.population``, in a worker process of its own: one update for all seeds, each seed's numbers bit for

@@ -1,4 +1,4 @@
-"""The off-policy setting of Section 5.1 ("without the offline layer"): an online loop shared by three agents.
+"""The off-policy setting of Section 4.1 ("without the offline layer"): an online loop shared by three agents.
 
     RAAC  IQN critic, actor maximising CVaR_0.1 of Z (any distortion), no VAE     oraac.Config.preset(algo="raac")
     D4PG  RAAC with the neutral distortion: IQN critic, mean actor                   (Barth-Maron et al. 2018)

@@ -5,7 +5,7 @@ depends on the size of their arrays. A *population* stacks the parameters of P a
 (W (P, n_in, n_out), b (P, n_out)) and runs one update for all of them: the same traced operations on P-times
 larger arrays (``benchmarks/bench_car.py`` and ``benchmarks/bench_population.py`` print the ratio). What it saves
 is that fixed cost per update (about 7 ms), not the arithmetic: at the car's sizes (B = 64) 1.5-2× per agent, at
-Table 1's CPU default (B = 256, VAE 256-256) about 1.1× (README, Speed), since there the arithmetic dominates (at
+Table 1's CPU default (B = 256, VAE 256-256) about 1.1× (docs/speed.md), since there the arithmetic dominates (at
 B = 128 with the paper's 16-wide critic merge, 1.5×).
 
 Nothing else is shared. Every agent keeps its own random generator, data stream, replay buffer or dataset batches,
