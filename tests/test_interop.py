@@ -87,6 +87,30 @@ def test_the_car_by_id_truncates_at_400_steps():
         assert not term and trunc == (t == 399)
 
 
+@pytest.mark.filterwarnings("ignore:.*(not in the possible render_modes|observation space m)")
+def test_the_car_renders_an_image_or_a_line_and_refuses_another_mode_in_one_line():
+    frames = {}
+    for mode in ("rgb_array", "ansi", "rgb_array_list"):
+        env = gym.make(car.ENV_ID, render_mode=mode)
+        env.reset(seed=0)
+        shown = [env.render()]
+        for _ in range(15):                                      # full throttle: over the limit from v_11 on
+            env.step(np.ones(1, np.float32))
+        frames[mode] = shown + [env.render()]
+    first, fast = frames["rgb_array"]
+    assert first.shape == (64, 256, 3) and first.dtype == np.uint8 and not np.array_equal(first, fast)
+    assert (first == (40, 80, 220)).all(-1).any() and (fast == (220, 40, 40)).all(-1).any()   # blue, then red
+    assert frames["ansi"][0].startswith("t=  0  x=+0.000  v=+0.000") and "over the limit" in frames["ansi"][1]
+    assert len(frames["rgb_array_list"][1]) == 15     # gymnasium's frames of the 15 steps since the last render()
+    check_env(gym.make(car.ENV_ID, render_mode="rgb_array").unwrapped)    # with its render check
+    plain = gym.make(car.ENV_ID)
+    plain.reset(seed=0)
+    assert plain.render() is None                                # no render_mode: nothing drawn
+    with pytest.raises(gym.error.UnsupportedMode) as e:
+        gym.make(car.ENV_ID, render_mode="depth_array")
+    assert str(e.value) == "tinyoraac/Car-v0 renders rgb_array or ansi, not render_mode='depth_array'"
+
+
 def test_stochastic_reward_records_its_risk_as_plain_data():
     env = mujoco.make_env("hopper-expert", seed=3)
     kwargs = env.spec.additional_wrappers[-1].kwargs

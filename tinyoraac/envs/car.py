@@ -24,6 +24,10 @@ v = 1: T = 30, return 370 − 300 = 70 with no risk at all (the paper's RAAC: 33
 event of the state reached; summed over an episode it counts the risky time points, 13 above, since s_0 is at
 rest); ``penalty`` = the fine actually charged at this step, 25·1{v_t > 1}·B_t (0 or 25).
 The Bernoulli draws come from the env's seeded ``self.np_random`` (``reset(seed=...)``).
+
+``render_mode``: ``"rgb_array"`` (a 64 × 256 image: the road from x = −0.5 to 3, the goal line, the car, blue
+at v ≤ 1 and red above, and a speed bar with a tick at the limit) or ``"ansi"`` (one line of text); gymnasium's
+``gym.make`` adds ``"rgb_array_list"`` and ``"human"`` (a window, with pygame) on top of ``"rgb_array"``.
 """
 from __future__ import annotations
 
@@ -51,9 +55,13 @@ def dynamics(x, v, a):
 class CarEnv(gym.Env):
     """The car of Section 4.1. Observation (x, v) float32; action (1,) in [−1, 1]. Internal state in float64."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": round(1 / DT)}
 
-    def __init__(self, max_steps: int = MAX_STEPS):
+    def __init__(self, max_steps: int = MAX_STEPS, render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise gym.error.UnsupportedMode(f"{ENV_ID} renders {' or '.join(self.metadata['render_modes'])}, not "
+                                            f"render_mode={render_mode!r}")
+        self.render_mode = render_mode
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.max_steps = int(max_steps)
@@ -87,6 +95,28 @@ class CarEnv(gym.Env):
         reward = STEP_REWARD + GOAL_REWARD * terminated - FINE * fined
         info = {"risky": bool(self.v > SPEED_LIMIT), "penalty": FINE * fined, "speeding": bool(speeding)}
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
+
+    def render(self):
+        """The current state as an image (``"rgb_array"``: (64, 256, 3) uint8) or a line of text (``"ansi"``)."""
+        if self.render_mode == "ansi":
+            cells = 40
+            road = ["-"] * cells
+            road[min(cells - 1, round((GOAL + 0.5) / 3.5 * (cells - 1)))] = "|"
+            road[int(np.clip(round((self.x + 0.5) / 3.5 * (cells - 1)), 0, cells - 1))] = "C"
+            fast = "  over the limit" if self.v > SPEED_LIMIT else ""
+            return f"t={self.t:3d}  x={self.x:+6.3f}  v={self.v:+6.3f}  [{''.join(road)}]{fast}\n"
+        if self.render_mode != "rgb_array":
+            return None
+        height, width = 64, 256
+        px = lambda x: int(np.clip(round((x + 0.5) / 3.5 * (width - 1)), 0, width - 1))   # x ∈ [−0.5, 3]
+        img = np.full((height, width, 3), 255, np.uint8)
+        img[36:52] = (200, 200, 200)                                     # the road
+        img[30:58, px(GOAL)] = (0, 160, 0)                               # the goal line x_g
+        c = px(self.x)
+        img[38:50, max(0, c - 5):c + 6] = (220, 40, 40) if self.v > SPEED_LIMIT else (40, 80, 220)
+        img[8:16, 8:8 + int(np.clip(abs(self.v) / 3.0, 0, 1) * (width - 16))] = (120, 120, 120)   # |v| up to 3
+        img[4:20, 8 + (width - 16) // 3] = (0, 0, 0)                     # the speed limit v = 1
+        return img
 
 
 def make(max_steps: int = MAX_STEPS) -> CarEnv:

@@ -1,6 +1,7 @@
 """Gymnasium ids of tinyoraac's environments, registered on ``import tinyoraac``.
 
-    tinyoraac/Car-v0                        the car of Section 4.1 (envs/car.py), 400 steps
+    tinyoraac/Car-v0                        the car of Section 4.1 (envs/car.py), 400 steps, render_mode
+                                            "rgb_array" or "ansi"
     tinyoraac/HopperMediumRisky-v5          hopper-medium's task: Hopper-v5, 500 steps, its stochastic reward
     tinyoraac/HopperMediumPaperRisky-v5     hopper-medium-paper's task (the paper's penalty)
     ...                                     one per dataset: ``envs.mujoco.task_id(name)``
