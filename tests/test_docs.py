@@ -18,6 +18,7 @@ MACHINE_PATH = re.compile(r"(?<![\w.~])(/work/|/home/|/root/|/tmp/|/Users/|/priv
 PROGRESS = re.compile(r"\r(?!\n)|[█▏▎▍▌▋▊▉]|\|#+ *\||\d+%\|")   # a bare carriage return, block characters, tqdm bars
 OUTSIDE = re.compile(r"\.\./shared|\$HOME/|\$\{HOME\}/|FINDINGS\.md|torch-bench-venv")
 LINK = re.compile(r"\]\(([^)\s]+)\)")
+HISTORY = re.compile(r"\bissues? #?\d+|#\d{2,}\b|\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)[0-9a-f]{7,12}\b", re.I)  # an issue, a commit
 
 
 def output_texts(nb: dict):
@@ -64,6 +65,14 @@ def test_readme_and_docs_name_no_file_outside_the_repository(path):
     text = path.read_text(encoding="utf-8")
     bad = [(text.count("\n", 0, m.start()) + 1, m.group(0)) for m in OUTSIDE.finditer(text)]
     assert not bad, f"{path.relative_to(ROOT)} names files outside the repository (line, text): {bad}"
+
+
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+def test_readme_and_docs_cite_no_issue_numbers_or_commit_hashes(path):
+    """They describe the code as it is; its history is in git."""
+    text = re.sub(r"sha256[^\n]*", "", path.read_text(encoding="utf-8"))
+    bad = [(text.count("\n", 0, m.start()) + 1, m.group(0)) for m in HISTORY.finditer(text)]
+    assert not bad, f"{path.relative_to(ROOT)} cites issues or commits (line, text): {bad}"
 
 
 @pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
