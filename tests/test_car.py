@@ -156,6 +156,36 @@ def test_cli_trace_records_the_policy_during_training(tmp_path):
                                                           ["per_seed"][0]["train_seconds"]}
 
 
+def test_cli_a_diverged_seed_lets_the_others_finish_and_names_it(tmp_path, monkeypatch, capsys):
+    """One seed of a population diverges (NaN rewards in its batches): the other runs train to the end with the
+    numbers they have without it and are written; then one line names the diverged run, exit status 1."""
+    from tinyoraac.training import online
+    argv = ["--algos", "raac", "d4pg", "--seeds", "0", "1", "--steps", "400", "--warmup", "200", "--episodes", "5",
+            "--workers", "1"]
+    assert car_cli.main(argv + ["--out", str(tmp_path / "clean")]) == 0
+    clean = json.loads((tmp_path / "clean" / "results.json").read_text())
+    real_sample = online.Run.sample
+
+    def sample(run):          # RAAC seed 1's batches turn NaN after 100 updates: its critic loss is NaN
+        batch = real_sample(run)
+        if (run.config.algo, run.config.seed) == ("raac", 1) and run.state.step >= 100:
+            batch = {**batch, "r": np.full_like(batch["r"], np.nan)}
+        return batch
+    monkeypatch.setattr(online.Run, "sample", sample)
+    capsys.readouterr()
+    assert car_cli.main(argv + ["--out", str(tmp_path / "nan")]) == 1
+    out, err = capsys.readouterr()
+    assert err.strip().count("\n") == 0 and "Traceback" not in err, err
+    assert "error: 1 of 4 runs diverged" in err and "RAAC seed 1: training diverged" in err and "nan" in err, err
+    assert "Table 2" in out                                            # the others' table is printed ...
+    res = json.loads((tmp_path / "nan" / "results.json").read_text())   # ... and written
+    assert [(d["algo"], d["seed"]) for d in res["diverged"]] == [("raac", 1)] and "diverged" not in clean
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "train_seconds"} for r in rows]
+    assert strip(res["algorithms"]["RAAC"]["per_seed"]) == strip(clean["algorithms"]["RAAC"]["per_seed"][:1])
+    assert strip(res["algorithms"]["D4PG"]["per_seed"]) == strip(clean["algorithms"]["D4PG"]["per_seed"])
+    assert (tmp_path / "nan" / "car_trajs.png").stat().st_size > 10_000
+
+
 def test_cli_rejects_unknown_algorithm_with_the_valid_ones(capsys):
     assert car_cli.main(["--algos", "ddpg", "--quick"]) == 2
     err = capsys.readouterr().err

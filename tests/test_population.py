@@ -9,7 +9,7 @@ from tinyoraac import nn, oraac
 from tinyoraac.experiments import car
 from tinyoraac.training import checkpoint, online, population
 from tinyoraac.envs import car as car_env
-from tinyoraac.utils import TinyOraacError, TrainingInterrupted
+from tinyoraac.utils import DivergenceError, TinyOraacError, TrainingInterrupted
 
 SEEDS = (3, 4)
 
@@ -179,3 +179,43 @@ def test_final_agent_restores_the_policy_the_car_experiment_evaluated(tmp_path):
         L = int(out["lengths"][0])                                     # the dynamics are deterministic: one path
         np.testing.assert_array_equal(out["actions"][0, :L], r["actions"])
         np.testing.assert_array_equal(out["returns"], r["returns"])
+
+
+class NanAfter:
+    """CVaR_0.1 for its first ``n`` calls, NaN from then on: RAAC's actor loss turns NaN at a known update, after
+    that update has already stepped the critic (so the population must undo it). One per run: it counts."""
+    __name__ = "nan_after"
+
+    def __init__(self, n):
+        self.n, self.calls = n, 0
+
+    def __call__(self, u):
+        self.calls += 1
+        tau = 0.1 * np.asarray(u, np.float32)
+        return tau if self.calls <= self.n else np.full_like(tau, np.nan)
+
+
+def test_a_diverged_seed_stops_as_alone_and_the_others_train_on_exactly_as_alone(tmp_path):
+    """Issue: one diverged seed of a car population stopped every seed. Now it stops where it stops alone, with
+    the same error and checkpoint, and the others (here first the two of them, then one) end as their runs alone."""
+    def configs():   # the diverging run first (the one whose progress bar shows), then two that do not diverge
+        kw = dict(env_steps=1150, warmup=1000, online={"actor_delay": 100, "log_every": 50})   # 300 updates
+        nan = car.CarConfig(distortion=NanAfter(2 + 150), **kw)      # 2: the contract's check calls it twice
+        return [nan.run_config("raac", 3), car.CarConfig(**kw).run_config("raac", 4),
+                car.CarConfig(**kw).run_config("d4pg", 3)]
+    kw = dict(checkpoint_every=100)
+    alone = [_train(c, checkpoint_dir=tmp_path / f"alone{p}", **kw) if p else None
+             for p, c in enumerate(configs())]
+    with pytest.raises(DivergenceError, match="the actor loss is nan") as solo_error:
+        _train(configs()[0], checkpoint_dir=tmp_path / "alone0", **kw)
+    dirs = [tmp_path / f"pop{p}" for p in range(3)]
+    together = _train_population(configs(), checkpoint_dirs=dirs, **kw)
+    assert isinstance(together[0], DivergenceError)
+    assert str(together[0]) == str(solo_error.value).replace("alone0", "pop0")     # the same update, the same error
+    for p in (1, 2):
+        _assert_same_run(alone[p], together[p], f"run {p} of a population with a diverged run")
+        assert together[p]["state"].step == 300
+    a, b = checkpoint.load_raw(tmp_path / "alone0"), checkpoint.load_raw(dirs[0])  # its last good checkpoint
+    assert a[1]["step"] == b[1]["step"]
+    for (path, x), (_, y) in zip(nn.tree_leaves(a[0]), nn.tree_leaves(b[0])):
+        np.testing.assert_array_equal(x, y, err_msg=path)

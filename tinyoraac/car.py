@@ -26,7 +26,8 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .experiments.car import *  # noqa: E402,F401,F403  (the experiment's names, for ``from tinyoraac import car``)
-from .experiments.car import CarConfig, checkpoint_dir, format_table, jobs_of, run, save  # noqa: E402
+from .experiments.car import (NAMES, CarConfig, Diverged, checkpoint_dir, format_table, jobs_of, run,  # noqa: E402
+                              save)
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .training.online import ALGOS, OnlineConfig  # noqa: E402
@@ -88,19 +89,27 @@ def saved_runs(cfg: CarConfig) -> list[Path]:
 
 
 def _main(argv) -> int:
-    cfg = setup(parser().parse_args(argv))
+    args = parser().parse_args(argv)
+    cfg = setup(args)
     print(f"car: {len(cfg.algos)} algorithms × {len(cfg.seeds)} seeds, {cfg.env_steps} steps each, "
           f"{cfg.eval_episodes} evaluation episodes, {cfg.workers} workers", flush=True)
+    diverged = None
     try:
         results = run(cfg)
+    except Diverged as e:       # the other runs finished: their table and files, then the one-line error
+        results, diverged = e.results, e
     except KeyboardInterrupt:
         print(f"\ninterrupted: the runs are saved in {cfg.out}/checkpoints; continue with the same command "
               f"and --resume", file=sys.stderr)
         return 130
-    print(f"\nTable 2, car, off-policy: mean (std) over {len(cfg.seeds)} seeds "
-          f"({results['seconds']:.0f} s)\n" + format_table(results["algorithms"]))
-    paths = save(results, cfg.out)
-    print("wrote " + ", ".join(str(x) for x in paths))
+    if results["runs"]:
+        left = "".join(f", without {NAMES[d['algo']]} seed {d['seed']} (diverged)" for d in results.get("diverged", []))
+        print(f"\nTable 2, car, off-policy: mean (std) over {len(cfg.seeds)} seed{'s' * (len(cfg.seeds) > 1)}{left} "
+              f"({results['seconds']:.0f} s)\n" + format_table(results["algorithms"]))
+        paths = save(results, cfg.out)
+        print("wrote " + ", ".join(str(x) for x in paths))
+    if diverged is not None:
+        raise diverged
     return 0
 
 

@@ -7,7 +7,9 @@ bit those of a run alone), evaluates every final (deterministic) policy on ``eva
 the paper's. Writes ``OUT/results.json`` and three figures;
 ``trace_every`` > 0 also records, every that many environment steps, each run's policy a(x = 1, v) and its greedy
 episode (``trace``), and plots them against training time (``policy_trace.png``). The command is
-``python -m tinyoraac.car`` (``tinyoraac/car.py``).
+``python -m tinyoraac.car`` (``tinyoraac/car.py``). A run that diverges stops as it would alone; the others train
+to the end, and ``run`` then raises :class:`Diverged`, which carries their results (the command prints and writes
+them, then names the diverged runs in one line).
 
 Columns, as in the paper (see ``envs/car.py`` for the conventions that reproduce them): CVaR_0.1 and Mean of the
 undiscounted episode return; Risky Steps = time points of the trajectory s_0..s_T with v > 1; Total Steps =
@@ -30,7 +32,7 @@ from ..envs import car as car_env
 from ..lib import process
 from ..metrics import mean_std
 from ..training import checkpoint, evaluate, online, population
-from ..utils import NONNEGATIVE, Progress, TinyOraacError, check_fields, check_seeds, write_json
+from ..utils import NONNEGATIVE, DivergenceError, Progress, TinyOraacError, check_fields, check_seeds, write_json
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
 METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
@@ -107,6 +109,18 @@ class CarConfig:
         self.run_config(self.algos[0], self.seeds[0])  # OnlineConfig checks the online fields
 
 
+class Diverged(DivergenceError):
+    """Runs of ``run`` diverged; the others finished: ``results`` is what ``run`` returns, without the diverged
+    runs (``results["diverged"]`` names them)."""
+
+    def __init__(self, results: dict):
+        failed = results["diverged"]
+        super().__init__(f"{len(failed)} of {len(failed) + len(results['runs'])} runs diverged (the others "
+                         f"finished): " + "; ".join(f"{NAMES[f['algo']]} seed {f['seed']}: {f['error']}"
+                                                    for f in failed))
+        self.results = results
+
+
 def trace(act) -> dict:
     """How a policy looks during training (``--trace-every``): a(x = 1, v) on ``TRACE_V`` and one greedy episode
     from rest (the dynamics are deterministic, so its steps and risky steps are the policy's; Table 2's counts)."""
@@ -136,20 +150,25 @@ def final_agent(cfg: CarConfig, algo: str, seed: int):
 
 def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[dict]:
     """Train one algorithm on ``seeds`` (several: as one ``population``, the same numbers as one by one, faster),
-    evaluate each final policy; one ``_evaluate_run`` result per seed, plain data (it crosses process boundaries)."""
+    evaluate each final policy; one ``_evaluate_run`` result per seed, plain data (it crosses process boundaries).
+    A seed that diverges gives ``{"algo", "seed", "error"}`` instead; the others train on."""
     rcs = [cfg.run_config(algo, s) for s in seeds]
     t0 = time.time()
     dirs = [checkpoint_dir(cfg, algo, s) if cfg.checkpoint_every else None for s in seeds]
     kw = dict(checkpoint_every=cfg.checkpoint_every, resume=cfg.resume, prefix=drive_to_random_speed,
               evaluate=trace if cfg.trace_every else None)
     if len(seeds) == 1:
-        hists = [online.train(rcs[0], car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dir=dirs[0],
-                              desc=f"{NAMES[algo]} seed {seeds[0]}", **kw)]
+        try:
+            hists = [online.train(rcs[0], car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dir=dirs[0],
+                                  desc=f"{NAMES[algo]} seed {seeds[0]}", **kw)]
+        except DivergenceError as e:
+            hists = [e]
     else:
         hists = population.train(rcs, car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dirs=dirs,
                                  descs=[f"{NAMES[algo]} seeds {', '.join(map(str, seeds))}"] * len(seeds), **kw)
     train_s = time.time() - t0
-    return [_evaluate_run(cfg, algo, seed, rc, hist, train_s) for seed, rc, hist in zip(seeds, rcs, hists)]
+    return [{"algo": algo, "seed": int(seed), "error": str(hist)} if isinstance(hist, DivergenceError)
+            else _evaluate_run(cfg, algo, seed, rc, hist, train_s) for seed, rc, hist in zip(seeds, rcs, hists)]
 
 
 def _evaluate_run(cfg: CarConfig, algo: str, seed: int, rc, hist: dict, train_s: float) -> dict:
@@ -181,7 +200,8 @@ def jobs_of(cfg: CarConfig) -> list[tuple[str, tuple]]:
 
 
 def run(cfg: CarConfig, progress: bool = True) -> dict:
-    """All runs of ``cfg`` (in ``cfg.workers`` processes); returns {"config", "algorithms", "runs"}."""
+    """All runs of ``cfg`` (in ``cfg.workers`` processes); returns {"config", "algorithms", "runs", "seconds"}.
+    If runs diverge, the others train to the end and :class:`Diverged` carries their results."""
     cfg.check()
     jobs = jobs_of(cfg)
     t0, done = time.time(), []
@@ -199,16 +219,22 @@ def run(cfg: CarConfig, progress: bool = True) -> dict:
             for f in cf.as_completed(futures):
                 rs = f.result()
                 done.extend(rs)
+                cvar = [r["per_seed"]["cvar_0.1"] for r in rs if "error" not in r]
                 bar.update(len(rs), last=f"{NAMES[rs[0]['algo']]}/{','.join(str(r['seed']) for r in rs)}",
-                           cvar=float(np.mean([r["per_seed"]["cvar_0.1"] for r in rs])))
+                           **({"cvar": float(np.mean(cvar))} if cvar else {}))
     done.sort(key=lambda r: (cfg.algos.index(r["algo"]), cfg.seeds.index(r["seed"])))
+    failed, done = [r for r in done if "error" in r], [r for r in done if "error" not in r]
     algorithms = {}
     for a in cfg.algos:
         rows = [r["per_seed"] for r in done if r["algo"] == a]
-        algorithms[NAMES[a]] = {"per_seed": rows, "summary": {m: mean_std([x[m] for x in rows]) for m in METRICS}}
+        if rows:
+            algorithms[NAMES[a]] = {"per_seed": rows, "summary": {m: mean_std([x[m] for x in rows]) for m in METRICS}}
     config = {**dataclasses.asdict(cfg), "distortion": distortions.label(cfg.distortion)}
     config["online_defaults"] = cfg.run_config(cfg.algos[0], cfg.seeds[0]).to_dict()
-    return {"config": config, "algorithms": algorithms, "runs": done, "seconds": time.time() - t0}
+    results = {"config": config, "algorithms": algorithms, "runs": done, "seconds": time.time() - t0}
+    if failed:
+        raise Diverged({**results, "diverged": failed})
+    return results
 
 
 def paper_table() -> dict:
@@ -238,7 +264,7 @@ def save(results: dict, out: str | Path) -> list[Path]:
     runs, names = results["runs"], list(results["algorithms"])
     by = {n: [r for r in runs if NAMES[r["algo"]] == n] for n in names}
     traces = {n: {str(r["seed"]): r["trace"] for r in by[n]} for n in names if any(r["trace"] for r in by[n])}
-    doc = {k: results[k] for k in ("config", "algorithms", "seconds")}
+    doc = {k: results[k] for k in ("config", "algorithms", "seconds", "diverged") if k in results}
     if traces:   # {"x", "v" (the grid), "algorithms": {name: {seed: [{env_step, policy, total_steps, ...}]}}}
         doc["traces"] = {"x": TRACE_X, "v": TRACE_V.tolist(), "algorithms": traces}
     write_json(out / "results.json", doc)

@@ -30,11 +30,9 @@ Choices the paper does not specify, and why (each is a field of ``OnlineConfig``
   the car's experiment uses exploratory prefixes, 20-step returns and a frozen actor at first
   (``tinyoraac.experiments.car.RECIPE``, explained in ``docs/car.md``).
 
-``train(config, make_env) -> history`` is the whole experiment for one agent and one seed; all randomness
-comes from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The loop is a
-:class:`Run` advanced one environment step at a time, by ``train`` for one run and by ``population.train`` for
-several seeds in lockstep.
-"""
+``train(config, make_env) -> history`` is the whole experiment for one agent and one seed; all randomness comes
+from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The loop is a :class:`Run`
+advanced one environment step at a time, by ``train`` for one run and by ``population.train`` for several."""
 from __future__ import annotations
 
 import dataclasses
@@ -251,8 +249,11 @@ class Run:
             self.ep_return, self.ep_len, self.ep_risky = 0.0, 0, 0
 
     def finish(self) -> dict:
-        """Check the parameters, save the last checkpoint; the history."""
-        check_finite(self.state.params, f"{self.config.algo} parameters after {self.state.step} updates")
+        """Check the parameters (NaN or inf: a ``DivergenceError``), save the last checkpoint; the history."""
+        try:
+            check_finite(self.state.params, f"{self.config.algo} parameters after {self.state.step} updates")
+        except FloatingPointError as e:
+            raise self.diverged(e) from None
         if self.dir is not None and self.t0 < self.config.env_steps:
             self.save(self.config.env_steps)
         return self.history

@@ -44,7 +44,7 @@ import numpy as np
 from .. import distortions, nn, oraac
 from ..baselines import wcpg
 from ..nn import Adam, tree_copy, tree_leaves, tree_map
-from ..utils import TinyOraacError, TrainingInterrupted, interrupt_between_steps
+from ..utils import DivergenceError, TinyOraacError, TrainingInterrupted, interrupt_between_steps
 from . import online
 
 MAY_DIFFER = ("seed", "distortion")   # what the agents of a population may differ in
@@ -186,16 +186,48 @@ def update(agent, pop, states: list, batches: list[dict], rngs: list) -> list[di
     return [{k: float(v[p]) for k, v in metrics.items()} for p in range(len(states))]
 
 
+class Snapshot:
+    """Copies of a population's arrays (parameters, targets, Adam moments), its step counts and its agents'
+    generators, taken before an update so that the update can be undone (``restore``): about 1% of an update."""
+
+    def __init__(self, pop):
+        trees = {"params": pop.params, "targets": pop.targets, "m": {k: o.m for k, o in pop.opts.items()},
+                 "v": {k: o.v for k, o in pop.opts.items()}}
+        self.leaves = [x for _, x in tree_leaves(trees)]
+        self.copies = [np.empty_like(x) for x in self.leaves]
+
+    def take(self, pop, rngs: list) -> None:
+        for copy, x in zip(self.copies, self.leaves):
+            np.copyto(copy, x)
+        self.step, self.t = pop.step, {k: o.t for k, o in pop.opts.items()}
+        self.rngs = [g.bit_generator.state for g in rngs]
+
+    def restore(self, pop, states: list, rngs: list) -> None:
+        for copy, x in zip(self.copies, self.leaves):
+            np.copyto(x, copy)
+        pop.step = self.step
+        for st in states:
+            st.step = self.step
+        for k, o in pop.opts.items():
+            o.t = self.t[k]
+        for g, saved in zip(rngs, self.rngs):
+            g.bit_generator.state = saved
+
+
 def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
           descs: list | None = None, checkpoint_dirs: list | None = None, checkpoint_every: int = 0,
-          resume: bool = False, prefix=None) -> list[dict]:
+          resume: bool = False, prefix=None) -> list:
     """``online.train`` for each of ``configs`` (one agent on several seeds or distortions, e.g. RAAC beside D4PG),
-    in lockstep with one update for all;
-    returns their histories, each exactly the one ``online.train(configs[p], ...)`` returns alone.
+    in lockstep with one update for all; returns for each its history, exactly the one
+    ``online.train(configs[p], ...)`` returns alone, or the ``DivergenceError`` that stopped it.
 
     Per-run arguments are lists (``descs``, ``checkpoint_dirs``: one per config); the others are shared. Only the
     first run shows progress. Ctrl-C stops every run at the same step with a checkpoint, so ``resume=True``
-    continues them together."""
+    continues them together. **Divergence**, as in ``population_offline``: a run alone stops with a
+    ``DivergenceError`` when an update meets a NaN or inf; here the others go on. Before each update the
+    population's arrays and generators are copied (``Snapshot``); when the shared update fails, it is undone and
+    redone run by run, alone; a run whose update fails stops there, exactly as alone (its folder keeps its last
+    good checkpoint), and the others, one update further, go on as a new population."""
     P = len(configs)
     if P == 0:
         raise TinyOraacError("give at least one config")
@@ -208,25 +240,60 @@ def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progr
             for p, c in enumerate(configs)]
     if len({run.t0 for run in runs}) > 1:
         raise TinyOraacError("the runs of a population were saved at different steps; resume them one by one")
-    pop, agent = stack([run.state for run in runs]), runs[0].agent
+    failed: dict = {}                                # id(run) -> the DivergenceError that stopped it
+    active, agent = list(runs), runs[0].agent
+    pop = stack([run.state for run in active])
+    snapshot = Snapshot(pop)
     with interrupt_between_steps() as ctrl_c, runs[0].bar:
         for t in runs[0].steps():
             stop = ctrl_c.requested                 # read once: every run saves and stops at the same step
-            for run in runs:
+            for run in active:
                 run.begin(t, stop)
             if stop:
                 raise TrainingInterrupted(t, dirs[0])
-            due = {run.interact(t) for run in runs}
+            due = {run.interact(t) for run in active}
             if len(due) > 1:
                 raise TinyOraacError("the runs of a population fell out of step (their update schedules differ)")
             for _ in range(due.pop()):
+                states, rngs = [run.state for run in active], [run.rng for run in active]
+                batches = [run.sample() for run in active]
+                snapshot.take(pop, rngs)
                 try:
-                    metrics = update(agent, pop, [run.state for run in runs], [run.sample() for run in runs],
-                                     [run.rng for run in runs])
-                except FloatingPointError as e:
-                    raise runs[0].diverged(f"{e} (in a population of {P} runs)") from None
-                for run, m in zip(runs, metrics):
+                    metrics = update(agent, pop, states, batches, rngs)
+                except FloatingPointError:
+                    snapshot.restore(pop, states, rngs)
+                    detach(states)
+                    metrics = _one_by_one(active, batches, failed)
+                    active = [run for run in active if id(run) not in failed]
+                    if not active:
+                        break
+                    pop = stack([run.state for run in active])     # the others go on together
+                    snapshot = Snapshot(pop)
+                for run, m in zip(active, metrics):
                     run.record(m)
-            for run in runs:
+            for run in active:
                 run.end(t)
-    return [run.finish() for run in runs]
+            if id(runs[0]) in failed:               # the run whose bar shows has stopped: the bar goes on
+                runs[0].bar.update(1)
+            if not active:
+                break
+    for run in active:
+        try:
+            run.finish()
+        except DivergenceError as e:                # non-finite parameters at the end, as alone
+            failed[id(run)] = e
+    return [failed.get(id(run)) or run.history for run in runs]
+
+
+def _one_by_one(runs: list, batches: list, failed: dict) -> list[dict]:
+    """The update each of ``runs`` (restored, detached) makes alone on its batch: the metrics of those that
+    succeed, in order; a run whose update fails gets its ``DivergenceError`` in ``failed``, as it would alone."""
+    metrics = []
+    for run, batch in zip(runs, batches):
+        try:
+            _, m = run.agent.update(run.state, batch, run.rng)
+        except FloatingPointError as e:
+            failed[id(run)] = run.diverged(e)
+            continue
+        metrics.append({k: float(v) for k, v in m.items()})
+    return metrics
