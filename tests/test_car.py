@@ -126,6 +126,8 @@ def test_cli_quick_writes_results_json_and_figures(tmp_path, capsys):
     assert "traces" not in res and not (tmp_path / "policy_trace.png").exists()   # off by default
     out = capsys.readouterr().out
     assert "CVaR_0.1" in out and "79.8 (2)" in out                # the paper's D4PG mean beside ours
+    assert "--quick is a pipeline check" in out and "not the paper's numbers" in out
+    assert res["config"]["online_defaults"]["actor_delay"] < res["algorithms"]["RAAC"]["per_seed"][0]["updates"]
 
 
 def test_trace_of_full_throttle_by_hand():
@@ -141,10 +143,11 @@ def test_cli_trace_records_the_policy_during_training(tmp_path):
     tr = res["traces"]
     assert tr["x"] == 1.0 and len(tr["v"]) == len(car.TRACE_V)
     rows = tr["algorithms"]["D4PG"]["0"]
-    assert [r["env_step"] for r in rows] == [100, 200, 300, 400]
+    assert [r["env_step"] for r in rows] == list(range(100, car.CarConfig.QUICK["env_steps"] + 1, 100))
     assert all(len(r["policy"]) == len(tr["v"]) and all(-1 <= a <= 1 for a in r["policy"]) for r in rows)
-    # during the 200 warm-up steps the zero-initialised actor is untouched: it coasts and never leaves rest
-    assert rows[1]["policy"] == [0.0] * len(tr["v"]) and rows[1]["total_steps"] == 401 and not rows[1]["reached"]
+    # at step 100 (72 updates) the zero-initialised actor is still frozen: it coasts and never leaves rest ...
+    assert rows[0]["policy"] == [0.0] * len(tr["v"]) and rows[0]["total_steps"] == 401 and not rows[0]["reached"]
+    assert rows[-1]["policy"] != [0.0] * len(tr["v"])                # ... and by the end it has moved
     # the last trace is the final policy: its greedy episode has the evaluation's length (deterministic dynamics)
     assert rows[-1]["total_steps"] == res["algorithms"]["D4PG"]["per_seed"][0]["total_steps"]
     assert (tmp_path / "policy_trace.png").stat().st_size > 10_000

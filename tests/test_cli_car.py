@@ -181,15 +181,34 @@ def config_of(argv, monkeypatch) -> car_exp.CarConfig:
 
 
 def test_explicit_options_win_over_quick(monkeypatch, tmp_path):
-    cfg = config_of(["--quick", "--steps", "300", "--out", str(tmp_path)], monkeypatch)
-    assert (cfg.env_steps, cfg.warmup, cfg.seeds, cfg.eval_episodes) == (300, 150, (0,), 20)  # warm-up: half
+    quick = car_exp.CarConfig.QUICK
+    cfg = config_of(["--quick", "--out", str(tmp_path)], monkeypatch)
+    assert (cfg.env_steps, cfg.seeds, cfg.eval_episodes) == (quick["env_steps"], quick["seeds"], quick["eval_episodes"])
+    assert cfg.warmup == car_exp.scaled_warmup(cfg.env_steps)
+    cfg = config_of(["--quick", "--steps", "3200", "--out", str(tmp_path)], monkeypatch)
+    assert (cfg.env_steps, cfg.warmup, cfg.seeds, cfg.eval_episodes) == (3200, 200, (0,), 20)  # warm-up: 1/16
     cfg = config_of(["--quick", "--steps", "50", "--set", "batch_size=16", "--out", str(tmp_path)], monkeypatch)
-    assert (cfg.env_steps, cfg.warmup, cfg.online) == (50, 25, {"batch_size": 16})
+    assert (cfg.env_steps, cfg.warmup, cfg.online) == (50, 16, {"batch_size": 16})          # at least one batch
     cfg = config_of(["--quick", "--seeds", "4", "5", "--episodes", "7", "--warmup", "100", "--out", str(tmp_path)],
                     monkeypatch)
-    assert (cfg.env_steps, cfg.warmup, cfg.seeds, cfg.eval_episodes) == (400, 100, (4, 5), 7)
+    assert (cfg.env_steps, cfg.warmup, cfg.seeds, cfg.eval_episodes) == (quick["env_steps"], 100, (4, 5), 7)
     cfg = config_of(["--out", str(tmp_path)], monkeypatch)                                 # no --quick: defaults
     assert (cfg.env_steps, cfg.warmup, cfg.seeds) == (16000, 1000, (0, 1, 2))
+
+
+def test_the_schedule_scales_with_the_budget():
+    """The warm-up (--quick) and the actor's delay are the default recipe's shares of the budget: 1,000 of 16,000
+    steps and 6,000 of 30,000 updates; a delay given with --set wins."""
+    assert car_exp.scaled_warmup(16000) == 1000 and car_exp.scaled_warmup(3200) == 200
+    assert car_exp.scaled_warmup(700) == 64 and car_exp.scaled_warmup(50) == 25   # one batch; at most half
+    assert car_exp.CarConfig().run_config("wcpg", 0).actor_delay == 6000           # the recipe's, unchanged
+    for steps, warmup, ups in ((700, 64, 2), (8000, 1000, 2), (8000, 1000, 1), (20000, 500, 2)):
+        cfg = car_exp.CarConfig(env_steps=steps, warmup=warmup, online={"updates_per_step": ups})
+        updates = (steps - warmup) * ups
+        assert cfg.run_config("raac", 0).actor_delay == round(updates / 5), (steps, warmup, ups)
+    cfg = car_exp.CarConfig(env_steps=8000, online={"learning_starts": 3000})        # updates from step 3,000
+    assert cfg.run_config("raac", 0).actor_delay == 2000
+    assert car_exp.CarConfig(env_steps=700, warmup=64, online={"actor_delay": 0}).run_config("d4pg", 1).actor_delay == 0
 
 
 def test_set_converts_by_the_field_type_and_resume_continues_a_saved_run(monkeypatch, tmp_path):

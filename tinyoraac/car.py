@@ -5,7 +5,7 @@ is its command line, the entry point that sets the process-wide settings first.
 
     python -m tinyoraac.car                        # 3 algorithms × 3 seeds, about 5½ minutes on 2 cores
     python -m tinyoraac.car --seeds 0 1 2 3 4      # the paper's 5 seeds, about 8 minutes
-    python -m tinyoraac.car --quick                # a smoke test in seconds (numbers meaningless)
+    python -m tinyoraac.car --quick                # a pipeline check in seconds: a tiny budget, not Table 2
     python -m tinyoraac.car --algos raac --distortion wang:-0.75 --seeds 0 1
     python -m tinyoraac.car --distortion my_risk.py:my_beta      # your distortion, for RAAC
     python -m tinyoraac.car --algos raac d4pg --trace-every 1000  # how the policies change while training
@@ -26,8 +26,8 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .experiments.car import *  # noqa: E402,F401,F403  (the experiment's names, for ``from tinyoraac import car``)
-from .experiments.car import (NAMES, CarConfig, Diverged, checkpoint_dir, format_table, jobs_of, run,  # noqa: E402
-                              save)
+from .experiments.car import (NAMES, RECIPE, CarConfig, Diverged, checkpoint_dir, format_table,  # noqa: E402
+                              jobs_of, run, save, scaled_warmup)
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .training.online import ALGOS, OnlineConfig  # noqa: E402
@@ -51,8 +51,9 @@ def parser() -> argparse.ArgumentParser:
                    help="continue the runs saved in OUT/checkpoints (same settings); an error if there are none")
     q = CarConfig.QUICK
     p.add_argument("--quick", action="store_true",
-                   help=f"a tiny budget ({len(q['seeds'])} seed, {q['env_steps']} steps, {q['eval_episodes']} "
-                        f"episodes): checks the pipeline in seconds; options you give win over it")
+                   help=f"a pipeline check in seconds, not Table 2's numbers: a tiny budget ({len(q['seeds'])} "
+                        f"seed, {q['env_steps']} steps, warm-up and actor delay scaled to them, {q['eval_episodes']} "
+                        f"episodes); options you give win over it")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field of OnlineConfig for every run, e.g. --set mu=0.05 (repeatable)")
     return p
@@ -62,15 +63,13 @@ def setup(args: argparse.Namespace) -> CarConfig:
     """The CarConfig of the parsed options: --quick's budget, then what the user typed; checked, and its --out
     checked writable. A cli.UsageError for anything wrong, before any work."""
     kw = cli.given(args, CarConfig, FIELDS)
-    if args.quick:
-        quick = dict(CarConfig.QUICK)
-        if "env_steps" in kw:   # quick's warm-up is half its steps: keep that ratio for the steps given
-            quick["warmup"] = min(quick["warmup"], kw["env_steps"] // 2)
-        kw = {**quick, **kw}
-    kw["algos"] = tuple(a.lower() for a in kw.get("algos", CarConfig.algos))
     online = cli.settings(args.set, OnlineConfig, exclude=OWN,
                           what="a field of OnlineConfig (algorithm, seeds, steps, warm-up and distortion have "
                                "options of their own)")
+    if args.quick:   # QUICK's budget, then the options given; the warm-up scaled to the steps (unless given)
+        kw = {**CarConfig.QUICK, **kw}
+        kw.setdefault("warmup", scaled_warmup(kw["env_steps"], online.get("batch_size", RECIPE["batch_size"])))
+    kw["algos"] = tuple(a.lower() for a in kw.get("algos", CarConfig.algos))
     with cli.usage():
         cfg = CarConfig(**kw, online=online, resume=args.resume)
         cfg.check()
@@ -106,6 +105,11 @@ def _main(argv) -> int:
         left = "".join(f", without {NAMES[d['algo']]} seed {d['seed']} (diverged)" for d in results.get("diverged", []))
         print(f"\nTable 2, car, off-policy: mean (std) over {len(cfg.seeds)} seed{'s' * (len(cfg.seeds) > 1)}{left} "
               f"({results['seconds']:.0f} s)\n" + format_table(results["algorithms"]))
+        if args.quick:
+            delay, d = cfg.run_config(cfg.algos[0], cfg.seeds[0]).actor_delay, CarConfig()
+            print(f"--quick is a pipeline check ({cfg.env_steps:,} steps, the actor frozen for its first {delay:,} "
+                  f"updates), not the paper's numbers: those take {d.env_steps:,} steps × {len(d.seeds)} seeds, "
+                  f"without --quick")
         paths = save(results, cfg.out)
         print("wrote " + ", ".join(str(x) for x in paths))
     if diverged is not None:

@@ -48,13 +48,15 @@ RECIPE = dict(
     prefix_prob=0.5,
     explore_len=40,         # ... and end 40 steps after it: many short episodes, every speed covered
     n_step=20,              # 20-step returns along the agent's own actions (1-step TD smears the fines' tail)
-    actor_delay=6000,       # critic first: it learns the initial, coasting policy (a ≡ 0) before the actor moves
     lr_actor=1e-4,          # the paper's actor rate (Appendix, Hyperparameters)
     mu=0.05,                # a faster target network: the goal's value reaches the start in ~20 hops
     noise=0.05,             # the agent's exploration noise, small so that its n-step returns are near on-policy
     batch_size=64,
     updates_per_step=2,     # two updates per environment step: the critic keeps up with the actor once it moves
 )
+# Critic first: the actor is frozen (``actor_delay``) for this share of a run's updates, 6,000 of the default
+# 30,000, while the critic learns the initial, coasting policy (a ≡ 0); a share, so that any budget trains an actor.
+ACTOR_DELAY = 0.2
 
 
 def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
@@ -82,16 +84,22 @@ class CarConfig:
     resume: bool = False                        # continue the runs saved in OUT/checkpoints (same settings)
     trace_every: int = 0                        # every this many steps record the policy (policy_trace.png; 0: never)
 
-    QUICK = dict(seeds=(0,), env_steps=400, warmup=200, eval_episodes=20)
+    # --quick: a pipeline check in seconds (1,272 updates, the actor moving after 254; warm-up: ``scaled_warmup``)
+    QUICK = dict(seeds=(0,), env_steps=700, eval_episodes=20)
 
     def __post_init__(self):
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here (fails early)
 
     def run_config(self, algo: str, seed: int) -> online.OnlineConfig:
-        """The OnlineConfig of one (algorithm, seed) run."""
-        return online.OnlineConfig(algo=algo, seed=int(seed), env_steps=self.env_steps, warmup=self.warmup,
-                                   warmup_low=0.0, warmup_high=1.0, distortion=self.distortion,
-                                   **{**RECIPE, "eval_every": self.trace_every, **self.online})
+        """The OnlineConfig of one (algorithm, seed) run: the recipe, the actor frozen for ``ACTOR_DELAY`` of its
+        updates (unless ``online`` sets ``actor_delay``), then ``online``'s overrides."""
+        rc = online.OnlineConfig(algo=algo, seed=int(seed), env_steps=self.env_steps, warmup=self.warmup,
+                                 warmup_low=0.0, warmup_high=1.0, distortion=self.distortion,
+                                 **{**RECIPE, "eval_every": self.trace_every, **self.online})
+        if "actor_delay" not in self.online:
+            start = rc.warmup if rc.learning_starts is None else rc.learning_starts
+            rc.actor_delay = round(ACTOR_DELAY * max(0, rc.env_steps - start) * rc.updates_per_step)
+        return rc
 
     def check(self) -> None:
         """Every setting in its domain, before any work: a TinyOraacError naming the first that is not."""
@@ -107,6 +115,12 @@ class CarConfig:
             raise TinyOraacError(f"need 0 ≤ warmup < env_steps (--warmup below --steps), got warmup={self.warmup}, "
                                  f"env_steps={self.env_steps}")
         self.run_config(self.algos[0], self.seeds[0])  # OnlineConfig checks the online fields
+
+
+def scaled_warmup(env_steps: int, batch_size: int = RECIPE["batch_size"]) -> int:
+    """The default's warm-up share of the steps (1,000 of 16,000) at a budget of ``env_steps`` (``--quick``), at
+    least one batch (the buffer must hold one when updates start) and at most half the steps."""
+    return min(max(batch_size, round(env_steps * CarConfig.warmup / CarConfig.env_steps)), env_steps // 2)
 
 
 class Diverged(DivergenceError):
