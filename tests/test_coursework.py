@@ -118,9 +118,10 @@ def test_behaviour_check_cvar_is_safe_on_both_seeds(tmp_path):
 @pytest.mark.slow
 @pytest.mark.skipif(not full_size(), reason="a second training (10 s), run with TINYORAAC_FULL=1 (make test-full)")
 def test_behaviour_check_upper_tail_is_risky_and_stops_at_the_first_seed(tmp_path):
-    """The failing side end to end (its logic is checked in the default suite with a stand-in training below)."""
-    upper = write(tmp_path, "cvar.py", "def cvar(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
-    bad = reasons(grader.grade("cvar", upper))["behaviour"]
+    """The failing side end to end (its logic is checked in the default suite with a stand-in training below), on
+    the design assignment: a CVaR of the wrong tail fails its reference check, after which no training runs."""
+    upper = write(tmp_path, "my_risk.py", "def my_risk(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
+    bad = reasons(grader.grade("design", upper))["behaviour"]
     assert bad[0] == "fail" and "risky on seed 0" in bad[1] and "seed 1 (" not in bad[1], bad
     assert "upper tail" in bad[1]
 
@@ -136,10 +137,17 @@ def test_behaviour_fails_when_one_seed_is_not_safe(tmp_path, monkeypatch):
     got = reasons(grader.grade("cvar", write(tmp_path, "cvar.py", CVAR)))["behaviour"]
     assert got[0] == "fail" and "safe on seed 0" in got[1] and "risky on seed 1" in got[1], got
     assert seen == [(0, pytest.approx(0.05)), (1, pytest.approx(0.05))]
-    upper = write(tmp_path, "up.py", "def cvar(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
+    upper = write(tmp_path, "up.py", "def my_risk(u, alpha=0.1):\n    return 1 - alpha + alpha * np.asarray(u)\n")
     seen.clear()
-    got = reasons(grader.grade("cvar", upper))["behaviour"]
+    got = reasons(grader.grade("design", upper))["behaviour"]
     assert "risky on seed 1" in got[1] and "upper tail" in got[1] and "weight 0.00" in got[1], got
+    wrong_formula = write(tmp_path, "cvar.py", "def cvar(u, alpha=0.1):\n"
+                                               "    return 1 - alpha + alpha * np.asarray(u)\n")
+    seen.clear()
+    graded = grader.grade("cvar", wrong_formula)          # a formula that fails reference: no training at all
+    got = reasons(graded)["behaviour"]
+    assert got[0] == "skip" and "the formula failed the reference check" in got[1] and seen == [], got
+    assert grader.format_report(graded).splitlines()[-1] == "FAILED 1 of 5 checks: reference (not run: behaviour)"
 
 
 def test_bandit_predictions_from_beta_alone():

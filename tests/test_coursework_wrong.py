@@ -287,3 +287,27 @@ def test_same_seed_same_grading_run(tmp_path):
     c = grader.grade("cvar", path, fast=True, seed=8)
     assert c.fresh != grader.grade("cvar", path, fast=True, seed=7).fresh
     assert json.dumps(c.fresh)                            # plain data
+
+
+# ------------------------------------------------------------------------------------------ a wrong grade comes back fast
+def test_a_wrong_formula_is_graded_in_seconds_without_the_bandit(tmp_path):
+    """Right only at the stored α (α rounded up to three decimals): refused at the fresh values, and the slow
+    behaviour check (O-RAAC trained on the bandit, about 20 s) is not run after that, and says so."""
+    g = grade(tmp_path, "cvar", "cvar.py", cvar_file("return np.ceil(alpha * 1000) / 1000 * u"), fast=False)
+    by = g.by_check()
+    assert by["reference"].status == "fail" and "right at the stored ones" in by["reference"].reason
+    assert by["behaviour"].status == "skip" and "the formula failed the reference check" in by["behaviour"].reason
+    assert grader.verdict(g) == "failed" and g.seconds < 15, (g.seconds, grader.format_report(g))
+    assert grader.format_report(g).splitlines()[-1] == "FAILED 1 of 5 checks: reference (not run: behaviour)"
+
+
+def test_the_diagnosis_names_the_closest_value_and_stops_at_its_time_limit(tmp_path, monkeypatch):
+    """α = 0.001395 truncated to 0.001: of the values within TOL of its τ (0.00091 ... 0.001), the closest is
+    named; with no time left the diagnosis still names the worst point and says the search stopped."""
+    body = cvar_file("return float(f'{alpha:.1g}') * u if alpha not in (0.05, 0.1, 0.25, 0.5, 1.0) else alpha * u")
+    reason = grade(tmp_path, "cvar", "cvar.py", body, seed=2).by_check()["reference"].reason
+    assert reason.startswith("cvar: alpha=0.001395 gives the values of alpha=0.001: is alpha clipped"), reason
+    monkeypatch.setattr(grader, "DIAGNOSIS_SECONDS", 0.0)
+    reason = grade(tmp_path, "cvar", "cvar.py", body, seed=2).by_check()["reference"].reason
+    assert reason.startswith("cvar: wrong value at u=") and "(the search for the value of alpha this τ belongs to " \
+        "stopped after 0 s)" in reason and "right at the stored ones" in reason, reason

@@ -11,7 +11,7 @@ All read the records of the grader's calls (``solution.Observed``), at the defau
   ``points64``: over a range of u, not at a point.
 * ``behaviour``    O-RAAC trained offline on the risky bandit (``bandit.py``) with β̂, the solution's τ on the
   10,002 u of ``fine64`` linearly interpolated (built here, from those numbers), chooses the expected action on
-  every seed of ``SEEDS``; it stops at the first seed that does not.
+  every seed of ``SEEDS``; it stops at the first seed that does not, and is not run after a failed ``reference``.
 * ``report``       ``design_report.md`` next to the solution: the template's marker removed, its sections
   "Definition" and "What it does" written (at least ``MIN_WORDS`` words each of the student's own), the values
   of E_u[β(u)] and P_u(β(u) < 0.1) it states within ``REPORT_TOL`` of the grader's, the car table's rows
@@ -99,6 +99,9 @@ def check_behaviour(a, obs, ctx) -> str:
         return f"SKIP: not run (--fast): O-RAAC trained on the risky bandit, seeds {', '.join(map(str, SEEDS))}"
     if not ctx.get("contract_ok"):
         return "SKIP: not run: the contract check failed (training refuses such a β)"
+    if "reference" in ctx.get("failed", ()):       # the formula is wrong: no training says more (and it is slow)
+        return ("SKIP: not run: the formula failed the reference check; fix it first, the bandit then checks what "
+                "it makes the agent do")
     spec = a.meta["behaviour"]
     fn, kwargs, expect = spec["function"], spec["kwargs"], spec["expect"]
     u, tau = _fine(obs, fn, kwargs)

@@ -12,10 +12,11 @@ grader's own formulas (``formulas.py``). Checks, in order (``assignment.json`` l
                   (float32 and float64 inputs; ``contract.py``);
 * ``reference``   τ at the default, the stored and the fresh parameter values, on every input, against the
                   formula (``TOL``), with a diagnosis of the usual faults (stub, parameter ignored, clipped or
-                  sign-flipped, upper tail);
+                  sign-flipped, upper tail; the search for the value a τ belongs to ends after a time limit);
 * ``parameter``   the default is the asked one, and another value changes τ by more than ``MIN_CHANGE`` on at
                   least ``MIN_SHARE`` of the u (``solution.py``; ``design``: any numeric keyword parameter);
-* ``risk_averse``, ``behaviour``, ``report``: see ``design.py``.
+* ``risk_averse``, ``behaviour``, ``report``: see ``design.py`` (``behaviour``, the slow one, is not run once the
+  formula has failed ``reference``: the grade of a wrong formula comes back in seconds).
 
 ``grade`` returns a :class:`Grading`; ``format_report`` prints one line per check (✓ passed, ✗ failed, – not
 run, ? to be read by the teacher) and a verdict that says PASSED only when every check ran.
@@ -35,6 +36,7 @@ from .sandbox import TIMEOUT, SandboxError, Session
 from .solution import MIN_SHARE, Fail, Observed, Result, describe, label
 
 TOL = 1e-4                      # |τ − τ_formula| allowed (float32 outputs are fine)
+DIAGNOSIS_SECONDS = 10.0        # the diagnosis of a wrong τ looks for the parameter value it belongs to this long
 
 
 def check_loads(a, obs, ctx) -> str:
@@ -65,22 +67,38 @@ def _is_identity(obs, fn: str) -> bool:
     return True
 
 
-def _match(formula, u: np.ndarray, tau: np.ndarray, value: float) -> float | None:
+def _match(formula, u: np.ndarray, tau: np.ndarray, value: float, deadline: float) -> float | None:
     """Another parameter value at which the formula gives ``tau`` on ``u`` (a clipped, rounded, ignored or
-    sign-flipped parameter), or None. Candidates: the default, −value, then ``Param.scan``."""
+    sign-flipped parameter), or None; of several within TOL the closest (at a small value many are). Candidates:
+    the default, −value, then ``Param.scan``, tried until one is exact or the clock passes ``deadline``."""
     p = formula.param
     probe = np.linspace(0, u.size - 1, 11).astype(int)           # screen on 11 of the points first
+    best, best_error = None, TOL
     for other in dict.fromkeys([p.default, -value] + p.scan()):
-        if other != value and _error(tau.ravel()[probe], formula(u.ravel()[probe], other)) < TOL \
-                and _error(tau, formula(u, other)) < TOL:
-            return other
-    return None
+        if time.monotonic() > deadline:
+            break
+        if other != value and _error(tau.ravel()[probe], formula(u.ravel()[probe], other)) < best_error:
+            error = _error(tau, formula(u, other))
+            if error < best_error:
+                best, best_error = other, error
+                if error < 1e-12:
+                    break
+    return best
 
 
 def _diagnose(obs, formula, wrong: list) -> str:
     """Why τ differs from the formula at the ``wrong`` [(setting, input, value)]: the parameter ignored (every
     wrong setting gives the default's τ), of the wrong sign (every one gives −value's), another value's, the
-    upper tail, else the worst point of the first."""
+    upper tail, else the worst point of the first. The search of other values ends after DIAGNOSIS_SECONDS."""
+    deadline = time.monotonic() + DIAGNOSIS_SECONDS
+    text = _diagnosis(obs, formula, wrong, deadline)
+    if time.monotonic() > deadline:
+        text += (f" (the search for the value of {formula.param.name} this τ belongs to stopped after "
+                 f"{DIAGNOSIS_SECONDS:g} s)")
+    return text
+
+
+def _diagnosis(obs, formula, wrong: list, deadline: float) -> str:
     p, (s, inp, value) = formula.param, wrong[0]
     u = obs.plan.inputs[inp]
     tau = obs.values(s.fn, s.kwargs, inp)
@@ -89,7 +107,7 @@ def _diagnose(obs, formula, wrong: list) -> str:
     matches = []                                # per wrong setting: the parameter value its τ belongs to
     for w, i, v in wrong:
         t = obs.values(w.fn, w.kwargs, i)
-        matches.append(None if t is None else _match(formula, obs.plan.inputs[i], t, v))
+        matches.append(None if t is None else _match(formula, obs.plan.inputs[i], t, v, deadline))
     if len(wrong) == 1 and s.origin == "default" and matches[0] is not None:
         return (f"called without {p.name} it gives the values of {p.name}={matches[0]:.4g}; the default must be "
                 f"{p.name}={p.default:g}")
@@ -244,6 +262,7 @@ def grade(name: str, path, fast: bool = False, seed: int | None = None, timeout:
             g.results.append(Result(check, status, reason))
         except Fail as e:
             g.results.append(Result(check, "fail", str(e)))
+            ctx.setdefault("failed", []).append(check)
     g.seconds = time.time() - t0
     return g
 
@@ -271,7 +290,8 @@ def format_report(g: Grading) -> str:
     teacher = f"; to be read by the teacher: {', '.join(by['teacher'])}" if by["teacher"] else ""
     v = verdict(g)
     if v == "failed":
-        lines.append(f"FAILED {len(by['fail'])} of {len(g.results)} checks: {', '.join(by['fail'])}")
+        lines.append(f"FAILED {len(by['fail'])} of {len(g.results)} checks: {', '.join(by['fail'])}"
+                     + (f" (not run: {', '.join(by['skip'])})" if by["skip"] else ""))
     elif v == "incomplete":
         lines.append(f"NOT GRADED IN FULL: {len(by['pass'])} checks passed, not run: {', '.join(by['skip'])}"
                      f"{teacher} (run without --fast for a grade)")
