@@ -8,10 +8,9 @@ converter of values by a field's type, one check of output folders, one error wr
 - ``settings(["batch_size=64"], Config)`` converts ``--set KEY=VALUE`` by the field's type and lists the valid
   keys when one is wrong.
 - ``command(body)`` runs a command's ``body(argv)``: a :class:`UsageError` (a wrong invocation) exits 2, any
-  other ``TinyOraacError`` or a ``DivergenceError`` (a runtime failure) exits 1, each as one line
-  ``error: ...``; Ctrl-C exits 130 with the message of where the work was saved. No traceback for any of them,
-  nor for a reader that leaves early (``... | head``: the rest of the output is dropped, the work goes on).
-  Errors raised inside worker processes arrive as the same exception (the pools pickle it) and read the same.
+  other ``TinyOraacError`` or a ``DivergenceError`` (a runtime failure) exits 1, each as one line ``error: ...``;
+  Ctrl-C exits 130 with where the work was saved; a reader leaving (``| head``) ends the output, not the work. No
+  traceback for any of them; errors raised in worker processes arrive as the same exception (pickled), read the same.
 
 The words, the same in every command: ``--seeds`` is a list of seeds; ``--out`` is where the command writes;
 ``--resume`` continues the work saved in ``--out`` and is an error when there is none; ``--cache DIR`` is the
@@ -34,6 +33,7 @@ import typing
 from pathlib import Path
 
 from ..utils import DivergenceError, TinyOraacError
+from . import process
 
 
 class UsageError(TinyOraacError):
@@ -41,10 +41,9 @@ class UsageError(TinyOraacError):
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse's parser whose usage errors are one line, ``prog: error: ... (see prog --help)``, exit 2, and
-    whose description may be a docstring's first line: shown without its reStructuredText double backticks."""
+    """argparse's parser: usage errors in one line, ``prog: error: ... (see prog --help)``, exit 2."""
 
-    def __init__(self, *args, description: str | None = None, **kwargs):
+    def __init__(self, *args, description: str | None = None, **kwargs):   # a docstring's line, shown without ``
         super().__init__(*args, description=description and description.replace("``", ""), **kwargs)
 
     def error(self, message: str) -> typing.NoReturn:
@@ -271,12 +270,11 @@ def add_cache(parser: argparse.ArgumentParser) -> None:
 # The error wrapper of every entry point
 # ---------------------------------------------------------------------------------------------------------------
 def command(body, argv=None, prog: str = "tinyoraac") -> int:
-    """Run ``body(argv)`` (a command's work, returning its exit status or None) with the shared error handling:
-    exit 2 for a :class:`UsageError`, 1 for another ``TinyOraacError`` or a ``DivergenceError``, 130 for Ctrl-C;
-    one line ``prog: error: ...`` on stderr each time. argparse's own usage errors exit 2 as always. A reader of
-    stdout that leaves early (``... | head``) ends the output, not the work: no BrokenPipeError, the body's status."""
+    """Run ``body(argv)`` (a command's work, returning its exit status or None) with the shared error handling: exit
+    2 for a :class:`UsageError` (and argparse's), 1 for another ``TinyOraacError`` or a ``DivergenceError``, 130 for
+    Ctrl-C, one line ``prog: error: ...`` on stderr each; a reader leaving (``| head``) ends the output only."""
     try:
-        with _reader_may_leave():
+        with process.reader_may_leave():
             status = body(argv)
     except SystemExit as e:  # argparse's --help (0) and usage errors (2): returned, so main(argv) always returns
         if isinstance(e.code, str):
@@ -288,59 +286,9 @@ def command(body, argv=None, prog: str = "tinyoraac") -> int:
     except (TinyOraacError, DivergenceError) as e:
         return _fail(prog, e, 1)
     except KeyboardInterrupt as e:  # TrainingInterrupted says where the run was saved
-        text = str(e) or "interrupted"
-        print(f"\n{prog}: {text}", file=sys.stderr)
+        print(f"\n{prog}: {str(e) or 'interrupted'}", file=sys.stderr)
         return 130
     return int(status or 0)
-
-
-class _Output:
-    """``sys.stdout`` for a reader that may leave (``... | head``): once the pipe is closed, what is left to print
-    goes to the null device and the work goes on, so the command ends as it would have, with no traceback."""
-
-    def __init__(self, stream):
-        self._stream, self.gone = stream, False
-
-    def write(self, text: str) -> int:
-        try:
-            return self._stream.write(text)
-        except BrokenPipeError:
-            self._leave()
-            return len(text)
-
-    def flush(self) -> None:
-        try:
-            self._stream.flush()
-        except BrokenPipeError:
-            self._leave()
-
-    def _leave(self) -> None:
-        """Point the stream's file descriptor at the null device (Python's recipe for SIGPIPE), so that nothing
-        raises again, also not the flush at exit."""
-        self.gone = True
-        null = os.open(os.devnull, os.O_WRONLY)
-        try:
-            os.dup2(null, self._stream.fileno())
-        except (OSError, ValueError, io.UnsupportedOperation):
-            self._stream = open(os.devnull, "w")    # a stream without a descriptor: drop the rest
-        finally:
-            os.close(null)
-
-    def __getattr__(self, name):
-        return getattr(self._stream, name)
-
-
-@contextlib.contextmanager
-def _reader_may_leave():
-    """Within the block, ``sys.stdout`` is an :class:`_Output`: a closed pipe ends the printing, not the work."""
-    stream = sys.stdout
-    guard = sys.stdout = _Output(stream)
-    try:
-        yield guard
-        guard.flush()
-    finally:
-        if sys.stdout is guard:
-            sys.stdout = stream
 
 
 def _fail(prog: str, e: BaseException, status: int) -> int:

@@ -6,6 +6,7 @@ NumPy-free, so that it runs before NumPy is imported (BLAS reads its thread vari
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -144,3 +145,45 @@ class Pool(cf.ProcessPoolExecutor):
         """Stop every call and wait for the running ones (the pool has queued a few more: they stop at once)."""
         self.stopping.set()
         cf.wait([f for f in self.futures if not f.cancel()])
+
+
+class QuietOutput:
+    """``sys.stdout`` for a reader that may leave (``... | head``): once the pipe is closed, the rest of the output
+    goes to the null device and the work goes on, with no BrokenPipeError (``reader_may_leave``)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        return self._guard(self._stream.write, text) or len(text)
+
+    def flush(self) -> None:
+        self._guard(self._stream.flush)
+
+    def _guard(self, method, *args):
+        try:
+            return method(*args)
+        except BrokenPipeError:        # Python's recipe for SIGPIPE: the descriptor now writes to the null device,
+            null = os.open(os.devnull, os.O_WRONLY)       # so nothing raises again, not even the flush at exit
+            try:
+                os.dup2(null, self._stream.fileno())
+            except (OSError, ValueError):                 # a stream without a descriptor: drop the rest
+                self._stream = open(os.devnull, "w")
+            finally:
+                os.close(null)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def reader_may_leave():
+    """Within the block ``sys.stdout`` is a :class:`QuietOutput`: a closed pipe ends the printing, not the work."""
+    stream = sys.stdout
+    guard = sys.stdout = QuietOutput(stream)
+    try:
+        yield guard
+        guard.flush()
+    finally:
+        if sys.stdout is guard:
+            sys.stdout = stream
