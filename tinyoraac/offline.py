@@ -3,6 +3,7 @@
     python -m tinyoraac.offline --dataset hopper-medium --algo oraac --distortion cvar:0.1 --seed 0
     python -m tinyoraac.offline --dataset hopper-medium --set batch_size=64 --out runs/mine
     python -m tinyoraac.offline --out runs/mine --resume        # continue the interrupted run saved in runs/mine
+    python -m tinyoraac.offline --dataset hopper-medium --quick # a pipeline check in seconds, not Table 1's numbers
 
 The run is ``tinyoraac/experiments/offline.py`` (``from tinyoraac import offline`` gives its functions too); this
 is its command line, the entry point that sets the process-wide settings first. Its options are the fields of
@@ -22,6 +23,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .experiments.offline import *  # noqa: E402,F401,F403  (the run's names, for ``from tinyoraac import offline``)
+from .data.generate import DEFAULT_SIZE, QUICK_SIZE  # noqa: E402
 from .experiments.algorithms import config_class  # noqa: E402
 from .experiments.offline import ALGORITHMS, BUDGETS, OfflineConfig, label, run, saved_config  # noqa: E402
 from .lib import cli  # noqa: E402
@@ -29,6 +31,8 @@ from .training import checkpoint  # noqa: E402
 
 PROG = "python -m tinyoraac.offline"
 OPTIONS = [f.name for f in dataclasses.fields(OfflineConfig) if f.name != "agent"]  # agent: --set KEY=VALUE
+# --quick: a pipeline check in seconds on the dataset of ``data make NAME --quick``; options given win over it
+QUICK = dict(data_size=QUICK_SIZE, steps=300, eval_episodes=3, final_episodes=5)   # evaluations: 3
 
 
 def parser() -> argparse.ArgumentParser:
@@ -48,6 +52,11 @@ def parser() -> argparse.ArgumentParser:
                         "is none; a finished run is left as it is)")
     p.add_argument("--force", action="store_true",
                    help="replace the finished run in --out (without it, a folder holding results.json is refused)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a pipeline check in seconds, not Table 1's numbers: {QUICK['steps']} steps on the "
+                        f"{QUICK_SIZE:,}-transition dataset, {QUICK['eval_episodes']} episodes per evaluation, "
+                        f"{QUICK['final_episodes']} final; its --out defaults to runs/offline/.../seedN-quick; "
+                        f"options you give win over it")
     p.add_argument("--checkpoint-every", type=int, default=1000, metavar="STEPS",
                    help="save the training state every this many steps (default: 1000)")
     cli.add_cache(p)
@@ -59,7 +68,9 @@ def setup(argv=None) -> tuple[OfflineConfig, Path, argparse.Namespace]:
     a = parser().parse_args(argv)
     if a.checkpoint_every < 1:
         raise cli.UsageError(f"--checkpoint-every {a.checkpoint_every}: must be at least 1")
-    typed = cli.given(a, OfflineConfig, OPTIONS)
+    typed = {**(QUICK if a.quick else {}), **cli.given(a, OfflineConfig, OPTIONS)}
+    if a.quick:
+        typed.setdefault("eval_every", max(1, typed["steps"] // 3))
     with cli.usage():
         algo = typed.get("algo", OfflineConfig.algo)
         agent = cli.settings(a.set, config_class(algo), what=f"a setting of {algo}'s Config")
@@ -80,7 +91,8 @@ def setup(argv=None) -> tuple[OfflineConfig, Path, argparse.Namespace]:
                                      + "); drop those options, or start a new run in another --out")
         else:
             cfg = OfflineConfig(**typed, agent=agent)
-        out = cli.check_out(a.out or f"runs/offline/{cfg.dataset}/{label(cfg)}/seed{cfg.seed}")
+        quick = "-quick" if a.quick else ""        # a pipeline check never lands in (or replaces) a real run
+        out = cli.check_out(a.out or f"runs/offline/{cfg.dataset}/{label(cfg)}/seed{cfg.seed}{quick}")
         if (out / "results.json").is_file() and not a.resume and not a.force:
             raise cli.UsageError(f"--out {out} holds a finished run ({out}/results.json); add --force to replace "
                                  "it, or give another --out")
@@ -103,6 +115,9 @@ def _main(argv=None) -> int:
               f"--resume)", file=sys.stderr)
     res = run(cfg, out, checkpoint_every=a.checkpoint_every, resume=a.resume)
     _show(res)
+    if a.quick:
+        print(f"--quick is a pipeline check ({cfg.resolved()['steps']:,} steps on {cfg.data_size:,} transitions), not "
+              f"the paper's numbers: Table 1's runs take {BUDGETS[cfg.preset]['steps']:,} steps on {DEFAULT_SIZE:,}")
     print(f"wrote {out}/results.json ({res['runtime_s']:.0f} s)")
     return 0
 

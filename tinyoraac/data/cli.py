@@ -1,7 +1,7 @@
 """``python -m tinyoraac.data {list, make NAME|all|paper, info NAME, table [NAME], calibrate [NAME], export NAME}``.
 
     list       the registry (envs.mujoco.DATASETS) and which files exist
-    make       make (or re-use) the files; --force remakes them
+    make       make (or re-use) the files; --force remakes them; --quick: 20,000 transitions (a file of its own)
     info       a file's metadata
     table      the docs/datasets.md tables: datasets, the per-step trade-off and the reference check (tradeoff.py)
     calibrate  the threshold rule of the -paper variants (stats.calibrate_threshold)
@@ -24,7 +24,7 @@ from pathlib import Path
 from ..envs.mujoco import DATASETS, MAIN_DATASETS, PAPER_DATASETS
 from ..lib import cli
 from . import export
-from .generate import DEFAULT_SIZE, dataset_path, load
+from .generate import DEFAULT_SIZE, QUICK_SIZE, dataset_path, load
 from .stats import calibrate_threshold, markdown_table
 
 COMMANDS = ["list", "make", "info", "table", "calibrate", "export"]
@@ -52,6 +52,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="make, info, calibrate: regenerate the files even if valid ones exist; export --format "
                         "minari: replace the Minari dataset of that id in --out")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a pipeline check's dataset: {QUICK_SIZE:,} transitions (what offline --quick trains "
+                        f"on), a file of its own (NAME-n{QUICK_SIZE}-s0.npz), not Table 1's; --data-size wins")
     p.add_argument("--format", choices=["d4rl", "minari"], default=None,
                    help="export: d4rl, one D4RL-layout HDF5 file, or minari, a Minari dataset (default: d4rl)")
     p.add_argument("--out", default=None, metavar="PATH",
@@ -69,7 +72,7 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     """Parse and check the whole invocation (a :class:`cli.UsageError` for a wrong one), then do the work."""
     a = parser().parse_args(argv)
-    opts = DataOptions(**cli.given(a, DataOptions))
+    opts = DataOptions(**{**({"data_size": QUICK_SIZE} if a.quick else {}), **cli.given(a, DataOptions)})
     names = _names(a.command, a.name)
     if a.command != "export" and (a.out is not None or a.format is not None):
         raise cli.UsageError(f"--out and --format are options of export; {a.command} works in the cache "

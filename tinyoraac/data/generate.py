@@ -28,6 +28,7 @@ from .stats import describe
 GENERATOR_VERSION = 2   # bump when the way files are made changes: old files are then regenerated
 NOISE = 0.1             # std of the Gaussian noise added to the behaviour action (then clipped to [-1, 1])
 DEFAULT_SIZE = 200_000
+QUICK_SIZE = 20_000     # the pipeline check's size (data make --quick, offline --quick): files NAME-n20000-s0.npz
 SHARDS = 2              # episodes are made in 2 independent shards (one seed each), whatever the process count
 
 
