@@ -28,7 +28,8 @@ LAYERS = {
         "tinyoraac.data", "tinyoraac.data.policies", "tinyoraac.data.ars", "tinyoraac.data.ship",
         "tinyoraac.data.schema", "tinyoraac.data.tradeoff", "tinyoraac.data.stats", "tinyoraac.data.readers",
         "tinyoraac.data.generate", "tinyoraac.data.export", "tinyoraac.data.cli", "tinyoraac.data.__main__"],                 # datasets
-    6: ["tinyoraac.plots", "tinyoraac.plots.common", "tinyoraac.plots.car", "tinyoraac.plots.offline"],
+    6: ["tinyoraac.plots", "tinyoraac.plots.common", "tinyoraac.plots.car", "tinyoraac.plots.offline",
+        "tinyoraac.plots.fidelity"],
     7: ["tinyoraac.experiments", "tinyoraac.experiments.algorithms", "tinyoraac.experiments.offline",
         "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
         "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.experiments.cluster",

@@ -79,6 +79,9 @@ def test_a_critic_with_the_tail_captures_the_gap_and_a_flat_one_does_not(small_c
     good = fidelity.critic_fidelity(knows, state, ds, DATASET, states=4, episodes=60, seed=1)
     bad = fidelity.critic_fidelity(flat, state, ds, DATASET, states=4, episodes=60, seed=1)
     risky = good["risky"]
+    # the averaged quantile functions carry the group's numbers: their mean and CVaR_0.1 (eq. 7) are the averages
+    assert risky["true_quantiles"].mean() == pytest.approx(risky["true_mean"], abs=0.5)
+    assert risky["learned_quantiles"][fidelity.TAU < 0.1].mean() == pytest.approx(risky["learned_cvar"])
     assert risky["true_gap"] > 10                      # the risky states have a tail to learn
     assert 0.7 < risky["captured"] < 1.3 and risky["cvar_error_share"] < 0.3, risky
     assert abs(bad["risky"]["captured"]) < 1e-9 and bad["risky"]["cvar_error_share"] > 0.7, bad["risky"]
@@ -110,4 +113,5 @@ def test_the_command_checks_a_run_and_refuses_what_it_cannot_check(small_cheetah
     out = json.loads((run / "fidelity_selected.json").read_text())
     assert out["states"] == 2 and out["episodes"] == 3 and out["step"] in (10, 20)
     assert set(out["risky"]) >= {"learned_cvar", "true_cvar", "captured", "cvar_error_share"}
+    assert len(out["risky"]["learned_quantiles"]) == len(fidelity.TAU) and (run / "fidelity_selected.png").stat().st_size
     assert "captured" in capsys.readouterr().out

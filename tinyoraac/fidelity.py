@@ -6,7 +6,8 @@
 
 For each run: the learned and true mean and CVaR_0.1 at 24 risky and 24 safe dataset states, the share of the true
 mean − CVaR_0.1 gap the critic has learned and its CVaR_0.1 error as a share of that gap; written to
-``RUN_DIR/fidelity_<which>.json``. With several runs it ends with a table, one row per run.
+``RUN_DIR/fidelity_<which>.json``, with the figure ``fidelity_<which>.png`` (the learned quantile function beside the
+rollouts', averaged over the risky and over the safe states). With several runs it ends with a table, one row per run.
 
 The check is ``tinyoraac/experiments/fidelity.py`` (``critic_fidelity``, ``check_run``).
 """
@@ -22,6 +23,7 @@ from pathlib import Path  # noqa: E402
 
 from .experiments import fidelity  # noqa: E402
 from .lib import cli  # noqa: E402
+from .plots import close, fidelity as figure  # noqa: E402
 from .utils import write_json  # noqa: E402
 
 PROG = "python -m tinyoraac.fidelity"
@@ -85,7 +87,9 @@ def _main(argv) -> int:
                   f" of the gap")
         path = run / f"fidelity_{a.which}.json"
         write_json(path, out)
-        print(f"wrote {path}")
+        close(figure.fidelity(out, f"{cfg['dataset']}, {cfg['algo']} seed {cfg['seed']}: the {a.which} checkpoint's "
+                                   f"critic{step}", path.with_suffix(".png")))
+        print(f"wrote {path}, {path.with_suffix('.png')}")
         rows.append((run, out))
     if len(rows) > 1:
         print("\n| run | step | risky: captured | CVaR error / gap | learned CVaR_0.1 | true CVaR_0.1 |\n"

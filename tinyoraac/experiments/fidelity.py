@@ -118,11 +118,14 @@ def learned(agent, state, s) -> np.ndarray:
 
 
 def group_summary(z: np.ndarray, G: np.ndarray) -> dict:
-    """Learned quantiles z (n, 200) and true returns G (n, episodes) of n states: the group's averages and shares."""
+    """Learned quantiles z (n, 200) and true returns G (n, episodes) of n states: the group's averages and shares,
+    and both quantile functions averaged over the states at the levels TAU (200,), for the figure."""
     lm, lc = z.mean(1), z[:, TAU < ALPHA].mean(1)                            # (n,) learned mean, CVaR_0.1 (eq. 7)
     tm, tc = G.mean(1), np.array([cvar(g, ALPHA) for g in G])                # (n,) true mean, CVaR_0.1
     out = {"states": int(len(z)), "learned_mean": float(lm.mean()), "learned_cvar": float(lc.mean()),
-           "true_mean": float(tm.mean()), "true_cvar": float(tc.mean())}
+           "true_mean": float(tm.mean()), "true_cvar": float(tc.mean()),
+           # the quantile functions averaged over the states (their mean and CVaR are the averages above)
+           "learned_quantiles": z.mean(0), "true_quantiles": np.quantile(G, TAU, axis=1, method="inverted_cdf").mean(1)}
     out["true_gap"] = out["true_mean"] - out["true_cvar"]                    # what the risk costs in the tail
     out["learned_gap"] = out["learned_mean"] - out["learned_cvar"]
     out["cvar_error"] = out["learned_cvar"] - out["true_cvar"]               # > 0: the critic is too optimistic
