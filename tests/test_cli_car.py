@@ -197,17 +197,18 @@ def test_explicit_options_win_over_quick(monkeypatch, tmp_path):
 
 
 def test_the_schedule_scales_with_the_budget():
-    """The warm-up (--quick) and the actor's delay are the default recipe's shares of the budget: 1,000 of 16,000
-    steps and 6,000 of 30,000 updates; a delay given with --set wins."""
+    """The warm-up (--quick) is the default recipe's share of the budget, 1,000 of 16,000 steps; the actor waits
+    the recipe's 6,000 updates in every run that has more (so that every documented run keeps its schedule), a
+    fifth of its updates in a shorter one (--quick: the actor trains); a delay given with --set wins."""
     assert car_exp.scaled_warmup(16000) == 1000 and car_exp.scaled_warmup(3200) == 200
     assert car_exp.scaled_warmup(700) == 64 and car_exp.scaled_warmup(50) == 25   # one batch; at most half
     assert car_exp.CarConfig().run_config("wcpg", 0).actor_delay == 6000           # the recipe's, unchanged
-    for steps, warmup, ups in ((700, 64, 2), (8000, 1000, 2), (8000, 1000, 1), (20000, 500, 2)):
+    for steps, warmup, ups, delay in ((700, 64, 2, 254), (3000, 1000, 1, 400), (8000, 1000, 2, 6000),
+                                      (8000, 1000, 1, 6000), (12000, 1000, 1, 6000), (20000, 500, 2, 6000)):
         cfg = car_exp.CarConfig(env_steps=steps, warmup=warmup, online={"updates_per_step": ups})
-        updates = (steps - warmup) * ups
-        assert cfg.run_config("raac", 0).actor_delay == round(updates / 5), (steps, warmup, ups)
-    cfg = car_exp.CarConfig(env_steps=8000, online={"learning_starts": 3000})        # updates from step 3,000
-    assert cfg.run_config("raac", 0).actor_delay == 2000
+        assert cfg.run_config("raac", 0).actor_delay == delay, (steps, warmup, ups)
+    cfg = car_exp.CarConfig(env_steps=4000, online={"learning_starts": 3000})        # 2,000 updates from step 3,000
+    assert cfg.run_config("raac", 0).actor_delay == 400
     assert car_exp.CarConfig(env_steps=700, warmup=64, online={"actor_delay": 0}).run_config("d4pg", 1).actor_delay == 0
 
 

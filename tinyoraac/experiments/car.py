@@ -54,9 +54,10 @@ RECIPE = dict(
     batch_size=64,
     updates_per_step=2,     # two updates per environment step: the critic keeps up with the actor once it moves
 )
-# Critic first: the actor is frozen (``actor_delay``) for this share of a run's updates, 6,000 of the default
-# 30,000, while the critic learns the initial, coasting policy (a ≡ 0); a share, so that any budget trains an actor.
-ACTOR_DELAY = 0.2
+# Critic first: the actor is frozen (``actor_delay``) for the first 6,000 updates (of the default 30,000), while the
+# critic learns the initial, coasting policy (a ≡ 0). A run with no more updates than that (``--quick``) freezes it
+# for a fifth of its own instead, so that any budget trains an actor.
+ACTOR_DELAY, SHORT_RUN_DELAY = 6000, 0.2
 
 
 def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
@@ -91,14 +92,15 @@ class CarConfig:
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here (fails early)
 
     def run_config(self, algo: str, seed: int) -> online.OnlineConfig:
-        """The OnlineConfig of one (algorithm, seed) run: the recipe, the actor frozen for ``ACTOR_DELAY`` of its
-        updates (unless ``online`` sets ``actor_delay``), then ``online``'s overrides."""
+        """The OnlineConfig of one (algorithm, seed) run: the recipe, the actor frozen for its first ``ACTOR_DELAY``
+        updates (a fifth of a shorter run's; unless ``online`` sets ``actor_delay``), then ``online``'s overrides."""
         rc = online.OnlineConfig(algo=algo, seed=int(seed), env_steps=self.env_steps, warmup=self.warmup,
                                  warmup_low=0.0, warmup_high=1.0, distortion=self.distortion,
                                  **{**RECIPE, "eval_every": self.trace_every, **self.online})
         if "actor_delay" not in self.online:
             start = rc.warmup if rc.learning_starts is None else rc.learning_starts
-            rc.actor_delay = round(ACTOR_DELAY * max(0, rc.env_steps - start) * rc.updates_per_step)
+            updates = max(0, rc.env_steps - start) * rc.updates_per_step
+            rc.actor_delay = ACTOR_DELAY if updates > ACTOR_DELAY else round(SHORT_RUN_DELAY * updates)
         return rc
 
     def check(self) -> None:
