@@ -3,7 +3,8 @@
     python benchmarks/critic_study.py --out /tmp/study --list                 # the runs, as commands
     python benchmarks/critic_study.py --out /tmp/study --run --workers 2      # make them (skips finished ones)
     python benchmarks/critic_study.py --out /tmp/study --report               # the tables of docs/critic.md
-    python benchmarks/critic_study.py --out /tmp/study --report --json docs/critic_study.json
+    python benchmarks/critic_study.py --out /tmp/study --report --json docs/critic_study.json \
+        --figure docs/figures/critic_tail.png --recipes table1 cf6k-lam0.1    # the two recipes' seed-0 critics
 
 Each run is ``python -m tinyoraac.offline`` with a recipe's flags, then ``python -m tinyoraac.fidelity`` on its
 selected and its final checkpoint (24 risky and 24 safe dataset states, 100 rollouts each). A run folder is
@@ -107,6 +108,23 @@ def report(out: Path, grid: list, path=None) -> None:
         print(f"\nwrote {path}")
 
 
+def figure(out: Path, grid: list, path) -> None:
+    """The selected critics of the first seed, recipe by recipe (rows) and dataset by dataset (columns), at the
+    risky states: the learned quantile function beside the rollouts' (plots.fidelity.compare)."""
+    from tinyoraac.plots import fidelity as plot
+    seed, algo = grid[0][3], grid[0][2]
+    outs = {}
+    for recipe in dict.fromkeys(g[0] for g in grid):
+        for dataset in dict.fromkeys(g[1] for g in grid):
+            f = folder(out, recipe, dataset, algo, seed) / "fidelity_selected.json"
+            if f.is_file():
+                d = json.loads(f.read_text())
+                outs[f"{dataset}, recipe {recipe} (step {d.get('step')})"] = d
+    ncol = len(dict.fromkeys(g[1] for g in grid))
+    plot.compare(outs, "risky", path, ncol=ncol)
+    print(f"wrote {path}")
+
+
 def _pct(x) -> str:
     return "n/a" if x is None else f"{100 * x:.0f} %"
 
@@ -124,6 +142,7 @@ def main(argv=None) -> int:
     mode.add_argument("--run", action="store_true", help="make the runs not made yet")
     mode.add_argument("--report", action="store_true", help="print the tables (and --json: write them)")
     p.add_argument("--json", default=None, help="with --report: also write the numbers to this file")
+    p.add_argument("--figure", default=None, help="with --report: also draw the first seed's selected critics")
     a = p.parse_args(argv)
     grid = [(r, d, al, s) for r in a.recipes for d in a.datasets for al in a.algos for s in a.seeds]
     jobs = [(folder(a.out, *g), commands(folder(a.out, *g), *g)) for g in grid]
@@ -137,6 +156,8 @@ def main(argv=None) -> int:
                 print(line, flush=True)
     else:
         report(a.out, grid, a.json)
+        if a.figure:
+            figure(a.out, grid, a.figure)
     return 0
 
 

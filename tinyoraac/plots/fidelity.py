@@ -32,3 +32,28 @@ def fidelity(out: dict, title: str = "", path=None):
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def compare(outs: dict, group: str = "risky", path=None, ncol: int = 3):
+    """One panel per checkpoint (``outs``: {title: critic_fidelity output}): the learned and the true quantile
+    functions at the ``group`` states, as in :func:`fidelity`, for setting recipes or checkpoints side by side."""
+    n = len(outs)
+    rows = -(-n // ncol)
+    fig, axes = plt.subplots(rows, min(n, ncol), figsize=(4.2 * min(n, ncol), 3.4 * rows), squeeze=False)
+    for ax, (title, out) in zip(axes.flat, outs.items()):
+        g = out[group]
+        tau = (np.arange(len(g["learned_quantiles"])) + 0.5) / len(g["learned_quantiles"])    # (200,)
+        ax.axvspan(0, 0.1, color="0.9", zorder=0)
+        ax.plot(tau, g["learned_quantiles"], color="tab:blue", label="learned Z(s, π(s); τ)")
+        ax.plot(tau, g["true_quantiles"], color="k", ls="--", label="quantiles of the rollouts from s")
+        share = "n/a" if g["captured"] is None else f"{100 * g['captured']:.0f} %"
+        ax.set_title(f"{title}\nCVaR$_{{0.1}}$ learned {g['learned_cvar']:.1f}, true {g['true_cvar']:.1f}; "
+                     f"gap captured {share}", fontsize=9)
+        ax.set_xlabel("quantile level τ (grey: τ ≤ 0.1)", fontsize=9)
+        ax.set_ylabel(f"discounted return (γ = {out['gamma']:g})", fontsize=9)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.tight_layout()
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=2, fontsize=9, frameon=False)
+    return _save(fig, path)
