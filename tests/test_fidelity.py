@@ -12,6 +12,7 @@ from tinyoraac.data.policies import load_policy
 from tinyoraac.envs.mujoco import make_env
 from tinyoraac.experiments import fidelity
 from tinyoraac.metrics import cvar
+from tinyoraac.plots import close, fidelity as plots_fidelity
 from tinyoraac.training import evaluate
 
 DATASET = "halfcheetah-expert"
@@ -115,3 +116,9 @@ def test_the_command_checks_a_run_and_refuses_what_it_cannot_check(small_cheetah
     assert set(out["risky"]) >= {"learned_cvar", "true_cvar", "captured", "cvar_error_share"}
     assert len(out["risky"]["learned_quantiles"]) == len(fidelity.TAU) and (run / "fidelity_selected.png").stat().st_size
     assert "captured" in capsys.readouterr().out
+    fig = plots_fidelity.compare({"one": out, "two": out, "three": out, "four": out}, "risky", tmp_path / "c.png",
+                                 ncol=3)                        # 2 rows of 3 panels, the last two empty
+    shown = [ax for ax in fig.axes if ax.axison]
+    assert [ax.get_title().split("\n")[0] for ax in shown] == ["one", "two", "three", "four"]
+    assert (tmp_path / "c.png").stat().st_size and len(shown[0].lines) == 2
+    close(fig)
