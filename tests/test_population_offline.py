@@ -70,6 +70,8 @@ CASES = {  # name -> (agent, the configs of a population)
     "raac": (oraac.AGENT, [oraac.Config.preset("cpu", "raac", seed=s, **TINY) for s in (3, 4)]),
     "vae": (oraac.AGENT, [oraac.Config.preset("cpu", "vae", seed=s, **TINY) for s in (3, 4)]),
     "o-wcpg": (wcpg.AGENT, [wcpg.Config.preset("cpu", "o-wcpg", seed=s, **TINY) for s in (3, 4)]),
+    "critic-first": (oraac.AGENT, [oraac.Config(seed=s, distortion=d, critic_first=10, eval_start=12, **TINY)
+                                   for s, d in ((3, "cvar:0.1"), (4, "neutral"))]),
     "distortions": (oraac.AGENT, [oraac.Config(seed=3, distortion=d, **TINY)                 # part 3 of issue 20
                                   for d in ("cvar:0.1", "neutral", "wang:-0.75", student_beta)]),
 }
