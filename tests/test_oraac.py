@@ -215,3 +215,19 @@ def test_best_of_n_action_choice_against_a_loop_over_the_candidates():
     from tinyoraac.vae import mode
     np.testing.assert_allclose(oraac.act(one, s), policy(one.params["actor"], s, mode(one.params["vae"], s, -1, 1),
                                                          one.config.lam, one.low, one.high), rtol=1e-6)
+
+
+def test_o_raac_and_o_d4pg_are_one_run_through_the_critic_first_phase():
+    """The distortion enters only the actor's step: with critic_first = 8, O-RAAC_0.1 and O-D4PG of one seed have
+    the same parameters, targets and Adam moments after 8 updates, and part after the actor's first step."""
+    data = risky_bandit(T=300)
+
+    def state_after(algo, k):
+        cfg = oraac.Config.preset("cpu", algo, **{**TINY, "critic_first": 8, "steps": k, "eval_every": 0})
+        return oraac.train(cfg, data, progress=False)["state"]
+
+    from tinyoraac.training import checkpoint
+    for k, same in ((8, True), (9, False)):
+        a, b = (nn.tree_leaves(checkpoint.agent_tree(state_after(algo, k))) for algo in ("oraac", "o-d4pg"))
+        equal = all(np.array_equal(x, y) for (_, x), (_, y) in zip(a, b))
+        assert equal == same, k
