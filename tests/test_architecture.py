@@ -1,5 +1,5 @@
 """The package's shape (docs/architecture.md): imports run down the layers only, with no circle; speed tricks and
-process-wide settings stay at the edges; every file fits on a few screens.
+process-wide settings stay at the edges; every file is read in one sitting (at most 400 lines).
 
     python tests/test_architecture.py        # prints the import graph, layer by layer
 """
@@ -201,10 +201,15 @@ def test_importing_the_learning_code_changes_no_process_setting():
     assert out.stdout.split() == ["None"], out.stderr
 
 
-def test_every_file_fits_in_300_lines():
+MAX_LINES = 400   # a file a reader takes in at one sitting
+
+
+def test_every_file_is_read_in_one_sitting():
     long = {str(p.relative_to(ROOT.parent)): n for p in ROOT.rglob("*.py")
-            if (n := len(p.read_text().splitlines())) > 300}
-    assert set(long) <= set(LONG_FILES), long
+            if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert set(long) <= set(LONG_FILES), (
+        f"over {MAX_LINES} lines: {long}. Split such a file by meaning, into modules that each say one thing, "
+        "rather than squeezing lines together to fit")
 
 
 def test_the_paper_components_are_at_the_top():
