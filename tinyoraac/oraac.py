@@ -2,9 +2,10 @@
 
 One update (Algorithm 1, one iteration of the loop) on a batch of B transitions (s, a, r, s', d):
   1. VAE step on L_VAE (eq. 10);
-  2. critic step on L_critic (eq. 4), the target r + γ(1 − d) Z_{w'}(s', π_{θ'}(s'); τ') computed outside the
-     differentiated function (the stop-gradient), with b' ~ VAE(s') for the target actor (or, with
-     ``n_action_samples`` = n > 1, BCQ's best of n perturbed samples by the distorted target critic, ``choose``);
+  2. critic step on L_critic (eq. 4), the target r + γ(1 − d) Z_{w'}(s', a'; τ') of the TD error (eq. 2) computed
+     outside the differentiated function (the stop-gradient), with a' = π_{θ'}(s', b') and b' ~ VAE(s') for the
+     target actor (or, with ``n_action_samples`` = n > 1, BCQ's best of n perturbed samples by the distorted target
+     critic, ``choose``): ``next_action``;
   3. actor step on L_actor (eq. 5) ≈ −(1/K) Σ_k Z_w(s, π_θ(s); β(u_k)) (eq. 6), b ~ VAE(s);
   4. soft updates w' ← μw + (1 − μ)w', θ' ← μθ + (1 − μ)θ'.
 With ``actor_every`` = k > 1, steps 3 and θ' run on every k-th update only (TD3's delayed policy updates).
@@ -85,15 +86,15 @@ def _behaviour(state: TrainState, params_vae, s, rng):
     return sample(params_vae, s, rng, state.low, state.high) if state.config.use_vae else None
 
 
-def choose(state: TrainState, actor, critic_params, s, z):
+def choose(state: TrainState, actor, critic_params, s, z_latent):
     """BCQ's rule (Fujimoto et al. 2019), with the distorted critic: of n candidate actions per state,
-    a_i = π(s, b_i) with b_i = D(s, z_i) for the latents z (n, L), the one of highest D(Z(s, a_i)) (eq. 6), the
-    distortion's expectation taken on K midpoints u_k = (k + ½)/K. s (B, S) -> (B, A). Not in the paper, whose
+    a_i = π(s, b_i) with b_i = D(s, z_i) for the latents z_latent (n, L), the one of highest D(Z(s, a_i)) (eq. 6),
+    the distortion's expectation taken on K midpoints u_k = (k + ½)/K. s (B, S) -> (B, A). Not in the paper, whose
     actor perturbs one b; ``n_action_samples`` = 1 leaves it out."""
     cfg = state.config
-    n, B = len(z), len(s)
+    n, B = len(z_latent), len(s)
     s_n = np.repeat(s, n, axis=0)                                                  # (B·n, S)
-    b = decode(state.params["vae"], s_n, np.tile(z, (B, 1)), state.low, state.high)  # (B·n, A)
+    b = decode(state.params["vae"], s_n, np.tile(z_latent, (B, 1)), state.low, state.high)  # (B·n, A)
     a = policy(actor, s_n, b, cfg.lam, state.low, state.high)                     # (B·n, A)
     K = cfg.n_actor_quantiles
     tau = cfg.distortion(((np.arange(K) + 0.5) / K).astype(F32)).astype(F32)       # (K,)
@@ -106,9 +107,22 @@ def act_latents(state: TrainState) -> np.ndarray:
     """The n latents ``act`` decodes: z = 0 (the decoder's most typical b) and n − 1 fixed draws of the
     clipped prior (seed 0), so that acting is deterministic."""
     n, L = state.config.n_action_samples, latent_dim(state.params["vae"])
-    z = np.clip(np.random.default_rng(0).standard_normal((n, L)), -PRIOR_CLIP, PRIOR_CLIP).astype(F32)
-    z[0] = 0.0
-    return z
+    z_latent = np.clip(np.random.default_rng(0).standard_normal((n, L)), -PRIOR_CLIP, PRIOR_CLIP).astype(F32)
+    z_latent[0] = 0.0
+    return z_latent
+
+
+def next_action(state: TrainState, s_next, rng: np.random.Generator) -> np.ndarray:
+    """a' ~ π_{θ'}(s') of the Bellman target (eq. 2), s_next (B, S) -> (B, A): the target actor on one
+    b' ~ VAE(s') (eq. 8, 9; no b' for RAAC), or, with ``n_action_samples`` = n > 1, BCQ's best of n perturbed
+    samples by the distorted target critic (``choose``)."""
+    cfg, p = state.config, state.params
+    if cfg.use_vae and cfg.n_action_samples > 1:
+        z_latent = np.clip(rng.standard_normal((cfg.n_action_samples, latent_dim(p["vae"]))), -PRIOR_CLIP,
+                           PRIOR_CLIP).astype(F32)                                                # (n, L)
+        return choose(state, state.targets["actor"], state.targets["critic"], s_next, z_latent)   # (B, A)
+    b_next = _behaviour(state, p.get("vae"), s_next, rng)                                         # (B, A) or None
+    return policy(state.targets["actor"], s_next, b_next, cfg.lam, state.low, state.high)         # (B, A)
 
 
 def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
@@ -118,7 +132,8 @@ def actor_loss(actor_params, critic_params, s, b, tau_k, lam, low, high):
 
 
 def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[TrainState, dict]:
-    """One iteration of Algorithm 1 on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised s).
+    """One iteration of Algorithm 1 on ``batch`` = {s (B,S), a (B,A), r (B,), s2 (B,S), d (B,)} (normalised s;
+    ``s2`` is s').
 
     An optional ``g`` (B,) is the discount of each sample's bootstrap (default γ(1 − d)); n-step returns
     (``training.replay.ReplayBuffer``) set it to γ^m (1 − d) and ``r`` to the m rewards' discounted sum.
@@ -126,37 +141,42 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
     Updates ``state`` in place (and returns it) with the metrics of this step.
     """
     cfg, p = state.config, state.params
-    s, a, r, s2, d = batch["s"], batch["a"], batch["r"], batch["s2"], batch["d"]
+    s, a, r, s_next, d = batch["s"], batch["a"], batch["r"], batch["s2"], batch["d"]
     B = cfg.batch_size                        # the batch's size: the loops sample batches of this many
     metrics = {}
-    if cfg.use_vae:  # 1. the imitation learner
+
+    # 1. VAE step: φ ← φ − η∇L_VAE(φ) (eq. 10), the imitation learner of the behaviour policy
+    if cfg.use_vae:
         eps = rng.standard_normal((B, latent_dim(p["vae"]))).astype(F32)                      # (B, L)
         metrics["vae_loss"] = step(state, "vae", vae_loss, s, a, eps, state.low, state.high)
-    if not cfg.imitation_only:
-        # 2. the critic, with the Bellman target computed here, outside the differentiated loss
-        if cfg.use_vae and cfg.n_action_samples > 1:   # BCQ: the best of n perturbed VAE samples
-            z2 = np.clip(rng.standard_normal((cfg.n_action_samples, latent_dim(p["vae"]))), -PRIOR_CLIP,
-                         PRIOR_CLIP).astype(F32)                                                # (n, L)
-            a2 = choose(state, state.targets["actor"], state.targets["critic"], s2, z2)        # (B, A)
-        else:
-            b2 = _behaviour(state, p.get("vae"), s2, rng)
-            a2 = policy(state.targets["actor"], s2, b2, cfg.lam, state.low, state.high)         # (B, A)
-        tau2 = uniform(rng, (B, cfg.n_target_quantiles))                                       # (B, N')
-        z2 = critic(state.targets["critic"], s2, a2, tau2)                                     # (B, N')
-        g = batch["g"] if "g" in batch else cfg.gamma * (1.0 - d)   # (B,) bootstrap discount (n-step: γ^m (1 − d))
-        target = (cfg.reward_scale * r)[..., None] + g[..., None] * z2                        # (B, 1) + (B, N')
-        tau = uniform(rng, (B, cfg.n_quantiles))                                               # (B, N)
-        metrics["critic_loss"] = step(state, "critic", critic_loss, s, a, tau, target, cfg.kappa)
-        # 3. the actor, on the distorted quantiles of the updated critic (every actor_every-th update)
-        if actor_turn(state):
-            b = _behaviour(state, p.get("vae"), s, rng)
-            tau_k = distortions.sample_tau(cfg.distortion, rng, (B, cfg.n_actor_quantiles))  # (B, K)
-            metrics["actor_loss"] = step(state, "actor", actor_loss, p["critic"], s, b, tau_k, cfg.lam,
-                                          state.low, state.high)
-            polyak(state.targets["actor"], p["actor"], cfg.mu)
-        metrics["z_target_mean"] = np.float64(mean(target)) / cfg.reward_scale                 # reward units
-        # 4. soft update of the critic's target network (the actor's is in step 3)
-        polyak(state.targets["critic"], p["critic"], cfg.mu)
+    if cfg.imitation_only:                    # "VAE": step 1 is the whole algorithm
+        state.step += 1
+        return state, metrics
+
+    # 2. critic step: w ← w − η∇L_critic(w) (eq. 4), towards the Bellman target r + γ(1 − d) Z_{w'}(s', a'; τ')
+    #    of the TD error (eq. 2), computed here, outside the differentiated loss (the stop-gradient)
+    a_next = next_action(state, s_next, rng)                                                  # (B, A)
+    tau_prime = uniform(rng, (B, cfg.n_target_quantiles))                                     # (B, N')
+    z_next = critic(state.targets["critic"], s_next, a_next, tau_prime)                       # (B, N')
+    g = batch["g"] if "g" in batch else cfg.gamma * (1.0 - d)   # (B,) bootstrap discount (n-step: γ^m (1 − d))
+    target = (cfg.reward_scale * r)[..., None] + g[..., None] * z_next                        # (B, 1) + (B, N')
+    tau = uniform(rng, (B, cfg.n_quantiles))                                                  # (B, N)
+    metrics["critic_loss"] = step(state, "critic", critic_loss, s, a, tau, target, cfg.kappa)
+
+    # 3. actor step: θ ← θ − η∇L_actor(θ) (eq. 5, 6) on the distorted quantiles of the updated critic, b ~ VAE(s)
+    #    (every actor_every-th update, after the critic_first ones)
+    actor_steps = actor_turn(state)
+    if actor_steps:
+        b = _behaviour(state, p.get("vae"), s, rng)
+        tau_k = distortions.sample_tau(cfg.distortion, rng, (B, cfg.n_actor_quantiles))         # (B, K)
+        metrics["actor_loss"] = step(state, "actor", actor_loss, p["critic"], s, b, tau_k, cfg.lam,
+                                     state.low, state.high)
+    metrics["z_target_mean"] = np.float64(mean(target)) / cfg.reward_scale   # step 2's target, reward units
+
+    # 4. soft updates: w' ← μw + (1 − μ)w', and θ' ← μθ + (1 − μ)θ' when θ stepped
+    polyak(state.targets["critic"], p["critic"], cfg.mu)
+    if actor_steps:
+        polyak(state.targets["actor"], p["actor"], cfg.mu)
     state.step += 1
     return state, metrics
 
