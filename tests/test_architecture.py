@@ -16,7 +16,8 @@ ROOT = Path(__file__).resolve().parents[1] / "tinyoraac"
 # Every module of the package in its layer; an import may go to the same layer or below, never up.
 LAYERS = {
     0: ["tinyoraac.utils", "tinyoraac.lib", "tinyoraac.lib.process", "tinyoraac.lib.cli"],
-    1: ["tinyoraac.nn", "tinyoraac.metrics", "tinyoraac.lib.normal", "tinyoraac.lib.specs", "tinyoraac.lib.fused",
+    1: ["tinyoraac.nn", "tinyoraac.metrics", "tinyoraac.lib.normal", "tinyoraac.lib.specs", "tinyoraac.lib.pickling",
+        "tinyoraac.lib.fused",
         "tinyoraac.envs", "tinyoraac.envs.car", "tinyoraac.envs.mujoco", "tinyoraac.envs.ids"],                            # toolkit
     2: ["tinyoraac.distortions", "tinyoraac.critic", "tinyoraac.vae", "tinyoraac.actor"],          # the paper
     3: ["tinyoraac.agent", "tinyoraac.training", "tinyoraac.training.loop",

@@ -105,6 +105,19 @@ def test_a_spec_string_crosses_into_worker_processes():
     np.testing.assert_allclose(d(np.array([1.0])), [0.3], rtol=1e-6)
 
 
+def test_copies_share_a_distortion_and_a_callable_pickles_as_itself():
+    """lib/pickling.py: copies are the object itself (a file is not run again); a spec string's distortion is
+    pickled as its string, a callable's as the callable and its label."""
+    import copy
+    d = D.get("cvar:0.3")
+    assert copy.copy(d) is d and copy.deepcopy(d) is d and copy.deepcopy({"x": [d]})["x"][0] is d
+    assert d.__reduce__() == (D.Distortion.rebuild, ("cvar:0.3",))
+    f = D.get(D.cpw(0.8))
+    assert f.__reduce__() == (D.Distortion, (f.beta, f.spec)) and not f.from_string
+    g = pickle.loads(pickle.dumps(D.get(np.sqrt)))
+    assert g.spec == "sqrt" and g.beta is np.sqrt and isinstance(g, D.Distortion)
+
+
 @pytest.mark.parametrize("spec, message", [
     ("cvarr:0.1", "unknown distortion"),
     ("cvar:abc", "not a number"),

@@ -26,7 +26,8 @@ Everywhere a distortion is accepted (Python, ``--distortion`` on every command) 
   * a Python callable ``beta(u)``; or a name you added with ``register("mine", factory)``.
 Whatever you pass is first checked by :func:`check`, which raises a :class:`DistortionError` that says what
 is wrong (NaN, wrong shape, outside [0, 1], decreasing, raised) before any training starts. The spec strings are
-parsed in ``tinyoraac/lib/specs.py``, the normal distribution of Wang's transform is ``tinyoraac/lib/normal.py``.
+parsed in ``tinyoraac/lib/specs.py``, a checked distortion is pickled and copied by ``tinyoraac/lib/pickling.py``,
+the normal distribution of Wang's transform is ``tinyoraac/lib/normal.py``.
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ from typing import Callable
 import numpy as np
 
 from .lib.normal import normal_cdf, normal_ppf  # Wang's transform (and the wang_cpw assignment imports them here)
+from .lib.pickling import BySpec
 from .lib.specs import DistortionError, resolve
 from .utils import uniform
 
@@ -108,8 +110,9 @@ def register(name: str, factory: Callable[..., Callable]) -> None:
     REGISTRY[name] = factory
 
 
-class Distortion:
-    """A checked distortion: call it like ``beta``; ``.spec`` is its label, the string that rebuilds it."""
+class Distortion(BySpec):
+    """A checked distortion: call it like ``beta``; ``.spec`` is its label, the string that rebuilds it. It is
+    pickled as that string and copies share it (``lib/pickling.py``)."""
 
     def __init__(self, beta: Callable, spec: str, from_string: bool = False):
         self.beta, self.spec, self.from_string = beta, spec, from_string
@@ -124,14 +127,10 @@ class Distortion:
     def __str__(self) -> str:   # its label, as a config that held the spec string would print it
         return self.spec
 
-    def __reduce__(self):  # a distortion given by a spec string crosses into worker processes as that string
-        return (get, (self.spec,)) if self.from_string else (Distortion, (self.beta, self.spec))
-
-    def __copy__(self):    # checked and never changed: copies of a config share it (a file is not run again)
-        return self
-
-    def __deepcopy__(self, memo):
-        return self
+    @staticmethod
+    def rebuild(spec: str) -> "Distortion":
+        """The distortion of a spec string made again, in the worker process it was pickled to: :func:`get`."""
+        return get(spec)
 
 
 def get(spec) -> Distortion:
