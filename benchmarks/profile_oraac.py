@@ -9,7 +9,8 @@ step), the critic step, the actor step, Adam's share of those three, and the res
 target actor on the VAE's b at s', the target critic; the actor's b at s; Polyak averaging). Each size runs
 twice, in fresh subprocesses: with glibc's default allocator settings and with those the commands set
 (``lib/process.py``: freed memory kept, no page faults on large temporaries). It also times one Adam step on a
-VAE-sized network (1.2M weights) as ``nn.Adam`` does it (leaf by leaf, in chunks) and as one pass over the
+VAE-sized network (1.2M weights) as the agents' ``ChunkedAdam`` does it (``lib/chunked_adam.py``: leaf by leaf, in
+chunks), as the plain ``nn.Adam`` does it (leaf by leaf, whole leaves) and as one pass over the
 whole concatenated gradient (the way it was done before: three network-sized temporaries per step).
 CPU time (``time.process_time``) is less sensitive than wall time to another job on a shared machine;
 compare figures from one run.
@@ -30,7 +31,8 @@ def worker(size: str, updates: int, malloc: bool) -> dict:
     if malloc:
         keep_freed_memory()
     import numpy as np
-    from tinyoraac import nn, oraac
+    from tinyoraac import oraac
+    from tinyoraac.lib.chunked_adam import ChunkedAdam
     from tinyoraac.training import loop
     cfg = oraac.Config.preset(size)
     S, A, T = 11, 3, 20_000
@@ -42,7 +44,7 @@ def worker(size: str, updates: int, malloc: bool) -> dict:
     get = loop.batches_from(data, state)
     batches = [get(rng.integers(0, T, cfg.batch_size)) for _ in range(8)]
     acc: dict = {}
-    real_step, real_adam = oraac.step, nn.Adam.step
+    real_step, real_adam = oraac.step, ChunkedAdam.step
 
     def timed(fn, key):
         def wrapper(*args, **kwargs):
@@ -53,7 +55,7 @@ def worker(size: str, updates: int, malloc: bool) -> dict:
             return out
         return wrapper
     oraac.step = timed(real_step, lambda args: args[1])            # step(state, name, ...): per network
-    nn.Adam.step = timed(real_adam, lambda args: "adam")
+    ChunkedAdam.step = timed(real_adam, lambda args: "adam")
     try:
         for i in range(5):
             oraac.update(state, batches[i % 8], rng)
@@ -63,7 +65,7 @@ def worker(size: str, updates: int, malloc: bool) -> dict:
             oraac.update(state, batches[i % 8], rng)
         total = time.process_time() - t
     finally:
-        oraac.step, nn.Adam.step = real_step, real_adam
+        oraac.step, ChunkedAdam.step = real_step, real_adam
     out = {k: 1000 * v / updates for k, v in acc.items()}
     out["total"] = 1000 * total / updates
     out["rest"] = out["total"] - sum(out.get(k, 0.0) for k in ("vae", "critic", "actor"))
@@ -71,17 +73,18 @@ def worker(size: str, updates: int, malloc: bool) -> dict:
 
 
 def adam_worker(malloc: bool) -> dict:
-    """One Adam step on a VAE-sized network: nn.Adam against the whole-vector step (same numbers)."""
+    """One Adam step on a VAE-sized network: ChunkedAdam and nn.Adam against the whole-vector step (same numbers)."""
     if malloc:
         keep_freed_memory()
     import numpy as np
     from tinyoraac import nn
+    from tinyoraac.lib.chunked_adam import ChunkedAdam
     rng = np.random.default_rng(0)
     shapes = [(14, 750), (750,), (750, 750), (750,), (750, 6), (6,), (14, 750), (750,), (750, 750), (750,),
               (750, 3), (3,)]
     params = {f"l{i}": rng.normal(size=s).astype(np.float32) for i, s in enumerate(shapes)}
     grads = {k: rng.normal(size=v.shape).astype(np.float32) for k, v in params.items()}
-    opt, old = nn.Adam(params, 1e-3), nn.Adam(params, 1e-3)
+    opt, plain, old = ChunkedAdam(params, 1e-3), nn.Adam(params, 1e-3), ChunkedAdam(params, 1e-3)
 
     def whole_vector(opt=old):    # the step before: one concatenated gradient, network-sized temporaries
         g = np.concatenate([np.ravel(x) for _, x in nn.tree_leaves(grads)])
@@ -98,7 +101,8 @@ def adam_worker(malloc: bool) -> dict:
         for _, p in nn.tree_leaves(params):
             p -= delta[i:i + p.size].reshape(p.shape)
             i += p.size
-    runs = {"nn.Adam": lambda: opt.step(params, grads), "whole vector": whole_vector}
+    runs = {"ChunkedAdam": lambda: opt.step(params, grads), "nn.Adam": lambda: plain.step(params, grads),
+            "whole vector": whole_vector}
     times: dict = {k: [] for k in runs}
     for _ in range(7):
         for k, f in runs.items():

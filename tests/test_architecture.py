@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1] / "tinyoraac"
 LAYERS = {
     0: ["tinyoraac.utils", "tinyoraac.lib", "tinyoraac.lib.process", "tinyoraac.lib.cli"],
     1: ["tinyoraac.nn", "tinyoraac.metrics", "tinyoraac.lib.normal", "tinyoraac.lib.specs", "tinyoraac.lib.pickling",
-        "tinyoraac.lib.fused",
+        "tinyoraac.lib.fused", "tinyoraac.lib.chunked_adam",
         "tinyoraac.envs", "tinyoraac.envs.car", "tinyoraac.envs.mujoco", "tinyoraac.envs.ids"],                            # toolkit
     2: ["tinyoraac.distortions", "tinyoraac.critic", "tinyoraac.vae", "tinyoraac.actor"],          # the paper
     3: ["tinyoraac.agent", "tinyoraac.training", "tinyoraac.training.loop",

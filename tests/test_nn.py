@@ -1,10 +1,12 @@
-"""The toolkit: the dense layer, plain and fused (the switch nn.FUSED), Adam by hand, Polyak, files."""
+"""The toolkit: the dense layer, plain and fused (the switch nn.FUSED), Adam by hand and the chunked Adam
+against it, Polyak, files."""
 import numpy as np
 import pytest
 from autograd import grad, value_and_grad
 from autograd.test_util import check_grads
 
 from tinyoraac import nn
+from tinyoraac.lib.chunked_adam import ChunkedAdam
 from tinyoraac.utils import TinyOraacError
 
 
@@ -80,34 +82,37 @@ def test_adam_first_steps_by_hand():
     assert p["w"].dtype == np.float32
 
 
-def test_adam_moments_are_views_of_one_vector_and_a_bad_gradient_changes_nothing():
+@pytest.mark.parametrize("kind", [nn.Adam, ChunkedAdam])
+def test_adam_moments_and_a_bad_gradient_changes_nothing(kind):
     p = {"a": [np.ones((2, 3), np.float32)], "b": np.zeros(4, np.float32)}
-    opt = nn.Adam(p, lr=0.1)
+    opt = kind(p, lr=0.1)
     opt.step(p, {"a": [np.full((2, 3), 2.0, np.float32)], "b": np.arange(4, dtype=np.float32)})
     np.testing.assert_allclose(opt.m["a"][0], 0.2)                       # (1 − β₁)·g
     np.testing.assert_allclose(opt.m["b"], 0.1 * np.arange(4))
-    np.testing.assert_allclose(opt._m, np.concatenate([np.full(6, 0.2), 0.1 * np.arange(4)]))
-    before = [x.copy() for _, x in nn.tree_leaves(p)] + [opt._m.copy(), opt._v.copy()]
+    if kind is ChunkedAdam:                                              # views of one flat vector
+        np.testing.assert_allclose(opt._m, np.concatenate([np.full(6, 0.2), 0.1 * np.arange(4)]))
+    moments = lambda o: [x for _, x in nn.tree_leaves(o.m)] + [x for _, x in nn.tree_leaves(o.v)]
+    before = [x.copy() for _, x in nn.tree_leaves(p)] + [x.copy() for x in moments(opt)]
     with pytest.raises(FloatingPointError, match="NaN or inf"):
         opt.step(p, {"a": [np.full((2, 3), np.nan, np.float32)], "b": np.zeros(4, np.float32)})
     with pytest.raises(FloatingPointError, match="NaN or inf"):                   # an inf in the second leaf
         opt.step(p, {"a": [np.ones((2, 3), np.float32)], "b": np.array([0, -np.inf, 0, 0], np.float32)})
-    after = [x for _, x in nn.tree_leaves(p)] + [opt._m, opt._v]
+    after = [x for _, x in nn.tree_leaves(p)] + moments(opt)
     assert all(np.array_equal(x, y) for x, y in zip(before, after)) and opt.t == 1
     huge = np.finfo(np.float32).max                                              # finite, but its sum is not
-    opt3 = nn.Adam({"b": np.zeros(4, np.float32)}, lr=0.1)
+    opt3 = kind({"b": np.zeros(4, np.float32)}, lr=0.1)
     with np.errstate(over="ignore"):                                             # v = g² overflows: not checked
         opt3.step({"b": np.zeros(4, np.float32)}, {"b": np.full(4, huge, np.float32)})
     assert opt3.t == 1
     saved = nn.tree_map(np.copy, opt.state())
-    opt2 = nn.Adam(p, lr=0.1)
-    opt2.load_state(saved)                                               # copies into the views
-    np.testing.assert_array_equal(opt2._m, opt._m)
-    assert opt2.t == 1
+    opt2 = kind(p, lr=0.1)
+    opt2.load_state(saved)                                               # copies into its moments (views)
+    assert all(np.array_equal(x, y) for x, y in zip(moments(opt2), moments(opt))) and opt2.t == 1
 
 
 def _textbook_adam(params, grads_seq, lr, b1=0.9, b2=0.999, eps=1e-8):
-    """Adam on whole arrays, leaf by leaf, the bias corrections folded in as nn.Adam does (its documented form)."""
+    """Adam on whole arrays, leaf by leaf, out of place, the bias corrections folded in as nn.Adam does (its
+    documented form)."""
     m = {k: np.zeros_like(v) for k, v in params.items()}
     v2 = {k: np.zeros_like(v) for k, v in params.items()}
     for t, grads in enumerate(grads_seq, start=1):
@@ -120,16 +125,19 @@ def _textbook_adam(params, grads_seq, lr, b1=0.9, b2=0.999, eps=1e-8):
     return params, m, v2
 
 
-def test_adam_in_chunks_is_textbook_adam_bit_for_bit(monkeypatch):
-    """The chunked step (nn.Adam.CHUNK elements at a time, a speed trick) gives exactly the whole-array numbers,
-    for leaves smaller than, equal to and larger than a chunk."""
-    monkeypatch.setattr(nn.Adam, "CHUNK", 64)
-    rng = np.random.default_rng(5)
-    shapes = {"a": (10, 13), "b": (64,), "c": (3,), "d": (7, 9, 2)}
+def _gradients(seed, shapes, steps):
+    rng = np.random.default_rng(seed)
     p = {k: rng.normal(size=s).astype(np.float32) for k, s in shapes.items()}
-    ref = {k: v.copy() for k, v in p.items()}
     seq = [{k: (rng.normal(size=s) * 10 ** rng.uniform(-3, 1)).astype(np.float32) for k, s in shapes.items()}
-           for _ in range(6)]
+           for _ in range(steps)]
+    return p, seq
+
+
+def test_adam_is_textbook_adam_bit_for_bit():
+    """nn.Adam is the whole-array update, its bias corrections folded into lr and ε (its docstring)."""
+    shapes = {"a": (10, 13), "b": (64,), "c": (3,)}
+    p, seq = _gradients(4, shapes, 6)
+    ref = {k: v.copy() for k, v in p.items()}
     opt = nn.Adam(p, lr=3e-3)
     for g in seq:
         opt.step(p, g)
@@ -137,13 +145,31 @@ def test_adam_in_chunks_is_textbook_adam_bit_for_bit(monkeypatch):
     for k in shapes:
         assert p[k].dtype == np.float32 and np.array_equal(p[k], ref[k]), k
         assert np.array_equal(opt.m[k], m[k]) and np.array_equal(opt.v[k], v[k]), k
+
+
+def test_chunked_adam_is_nn_adam_bit_for_bit(monkeypatch):
+    """The agents' Adam (lib/chunked_adam.py: flat moments, ChunkedAdam.CHUNK elements at a time) gives nn.Adam's
+    parameters and moments exactly, step after step, for leaves smaller than, equal to and larger than a chunk."""
+    monkeypatch.setattr(ChunkedAdam, "CHUNK", 64)
+    shapes = {"a": (10, 13), "b": (64,), "c": (3,), "d": (7, 9, 2)}
+    p, seq = _gradients(5, shapes, 8)
+    ref = {k: v.copy() for k, v in p.items()}
+    fast, plain = ChunkedAdam(p, lr=3e-3), nn.Adam(ref, lr=3e-3)
+    for i, g in enumerate(seq):
+        fast.step(p, g)
+        plain.step(ref, g)
+        for k in shapes:
+            assert p[k].dtype == np.float32 and np.array_equal(p[k], ref[k]), (i, k)
+            assert np.array_equal(fast.m[k], plain.m[k]) and np.array_equal(fast.v[k], plain.v[k]), (i, k)
+    assert fast.t == plain.t == len(seq) and not np.array_equal(p["a"], _gradients(5, shapes, 8)[0]["a"])
     with pytest.raises(FloatingPointError):                # an inf in the last chunk of a leaf is seen too
-        opt.step(p, dict(seq[0], a=np.where(np.arange(130).reshape(10, 13) == 129, np.inf, 1.0).astype(np.float32)))
+        fast.step(p, dict(seq[0], a=np.where(np.arange(130).reshape(10, 13) == 129, np.inf, 1.0).astype(np.float32)))
 
 
-def test_adam_rejects_a_nonpositive_learning_rate():
+@pytest.mark.parametrize("kind", [nn.Adam, ChunkedAdam])
+def test_adam_rejects_a_nonpositive_learning_rate(kind):
     with pytest.raises(TinyOraacError, match="learning rate"):
-        nn.Adam({"w": np.zeros(2)}, lr=-1e-3)
+        kind({"w": np.zeros(2)}, lr=-1e-3)
 
 
 def test_polyak_is_the_convex_combination():

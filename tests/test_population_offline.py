@@ -12,6 +12,7 @@ import pytest
 from tinyoraac import distortions, nn, oraac
 from tinyoraac.baselines import wcpg
 from tinyoraac.experiments import offline, table
+from tinyoraac.lib.chunked_adam import ChunkedAdam
 from tinyoraac.training import checkpoint, loop, population, population_offline
 from tinyoraac.utils import DivergenceError, TrainingInterrupted
 
@@ -90,7 +91,7 @@ def test_each_seed_of_an_offline_population_ends_with_exactly_its_own_run(case, 
         assert all(np.array_equal(x, y) for (_, x), (_, y) in zip(nn.tree_leaves(tree_a), nn.tree_leaves(tree_b)))
     a, b = (nn.tree_leaves(h["state"].params["vae" if case == "vae" else "actor"])[-1][1] for h in together[:2])
     assert not np.array_equal(a, b)                          # the agents did learn different networks
-    assert type(together[0]["state"].opts["critic" if case != "vae" else "vae"]) is nn.Adam   # detached at the end
+    assert type(together[0]["state"].opts["critic" if case != "vae" else "vae"]) is ChunkedAdam   # detached
 
 
 def test_ctrl_c_and_resuming_from_any_mix_of_checkpoints_give_the_uninterrupted_runs(tiny, tmp_path):

@@ -25,7 +25,8 @@ from typing import Callable
 import numpy as np
 
 from . import distortions
-from .nn import F32, Adam, adam_step, tree_copy
+from .lib.chunked_adam import ChunkedAdam as Adam   # nn.Adam's numbers, faster
+from .nn import F32, adam_step, tree_copy
 from .utils import TinyOraacError
 
 

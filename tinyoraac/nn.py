@@ -145,52 +145,44 @@ def mean(x):
 # Optimiser and target networks (not differentiated: in place)
 # ---------------------------------------------------------------------------------------------------------------
 class Adam:
-    """Adam (Kingma & Ba 2015) with its own moment state for one network; ``step`` updates params in place.
+    """Adam (Kingma & Ba 2015, their Algorithm 1) with its own moment state for one network; ``step`` updates the
+    parameters in place, one leaf at a time. The moments m, v are pytrees shaped like the parameters.
 
-    The moments m, v are pytrees shaped like the parameters, but their leaves are views into two flat
-    vectors. A step runs leaf by leaf and, in a large leaf, ``CHUNK`` elements at a time, so that its
-    temporaries stay small: network-sized ones cost page faults (a step on a 1.2M-weight VAE took 13.7 ms so,
-    4.4 ms now, with glibc's default allocator settings; ``benchmarks/profile_oraac.py``). Every element gets
-    the same operations in the same order, so the numbers are those of the whole-array step
-    (``tests/test_nn.py``: bit for bit against a textbook Adam).
+    The agents train with ``lib/chunked_adam.py``'s ``ChunkedAdam``, a subclass that gives these numbers bit for
+    bit, faster on large networks (``tests/test_nn.py`` compares the two).
     """
-    CHUNK = 1 << 16   # elements per pass: 256 KiB of float32
 
     def __init__(self, params, lr: float, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8):
         if not lr > 0:
             raise TinyOraacError(f"learning rate must be positive, got {lr}")
         self.lr, self.b1, self.b2, self.eps, self.t = lr, b1, b2, eps, 0
-        leaves = [x for _, x in tree_leaves(params)]
-        dtype = np.result_type(*leaves) if leaves else F32
-        self._m, self._v = (np.zeros(sum(np.size(x) for x in leaves), dtype) for _ in range(2))   # (n,) each
-        self.m, self.v = _views(params, self._m), _views(params, self._v)
+        self.m = tree_map(np.zeros_like, params)    # first moments, E[g]
+        self.v = tree_map(np.zeros_like, params)    # second moments, E[g²]
 
     def step(self, params, grads):
-        """One update θ ← θ − lr·m̂/(√v̂ + ε), in place on every leaf; returns ``params``.
+        """One update of every leaf θ with gradient g, in place; returns ``params``:
+
+            m ← β₁ m + (1 − β₁) g,   v ← β₂ v + (1 − β₂) g²,   θ ← θ − lr · m̂ / (√v̂ + ε),
+            with the bias corrections m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
+
+        The corrections are folded into the step size and ε, as Kingma & Ba suggest (end of their Section 2):
+        lr · m̂ / (√v̂ + ε) = lr_t · m / (√v + ε_t) with lr_t = lr √(1 − β₂ᵗ) / (1 − β₁ᵗ) and ε_t = ε √(1 − β₂ᵗ).
 
         Raises :class:`FloatingPointError`, before changing anything, if a gradient has NaN or inf values."""
-        gs = [np.ravel(x).astype(self._m.dtype, copy=False) for _, x in tree_leaves(grads)]
-        # every entry checked: one pass of np.isfinite, 3.5× faster than the float64 sum once used for this
+        leaves = list(zip((p for _, p in tree_leaves(params)), (m for _, m in tree_leaves(self.m)),
+                          (v for _, v in tree_leaves(self.v)), (g for _, g in tree_leaves(grads))))
+        gs = [np.asarray(g).astype(m.dtype, copy=False) for _, m, _, g in leaves]     # in the moments' dtype
         if not all(np.isfinite(g).all() for g in gs):
             raise FloatingPointError("the gradient has NaN or inf values")
         self.t += 1
-        # bias corrections folded into the step size (same result, fewer array passes)
         lr_t = F32(self.lr * np.sqrt(1.0 - self.b2 ** self.t) / (1.0 - self.b1 ** self.t))
         eps_t = F32(self.eps * np.sqrt(1.0 - self.b2 ** self.t))
-        i = 0
-        for (_, p), g in zip(tree_leaves(params), gs):
-            if not p.flags.c_contiguous:              # then reshape(-1) would copy, and the step be lost
-                raise TinyOraacError("Adam.step needs contiguous parameter arrays (np.ascontiguousarray)")
-            flat = p.reshape(-1)                      # a view
-            for a in range(0, p.size, self.CHUNK):
-                b = min(a + self.CHUNK, p.size)
-                m, v, gc = self._m[i + a:i + b], self._v[i + a:i + b], g[a:b]
-                m *= self.b1
-                m += (1.0 - self.b1) * gc
-                v *= self.b2
-                v += (1.0 - self.b2) * (gc * gc)
-                flat[a:b] -= lr_t * m / (np.sqrt(v) + eps_t)
-            i += p.size
+        for (p, m, v, _), g in zip(leaves, gs):
+            m *= self.b1
+            m += (1.0 - self.b1) * g
+            v *= self.b2
+            v += (1.0 - self.b2) * (g * g)
+            p -= lr_t * m / (np.sqrt(v) + eps_t)
         return params
 
     def state(self) -> dict:
@@ -203,16 +195,6 @@ class Adam:
             for (_, x), (_, y) in zip(tree_leaves(mine), tree_leaves(saved)):
                 x[...] = y
         self.t = int(state["t"])
-
-
-def _views(tree, flat):
-    """A pytree shaped like ``tree`` whose leaves are consecutive views into the vector ``flat``."""
-    end = [0]
-
-    def view(x):
-        end[0] += np.size(x)
-        return flat[end[0] - np.size(x):end[0]].reshape(np.shape(x))
-    return tree_map(view, tree)
 
 
 def adam_step(opt: Adam, params, loss_fn, *args, name: str = "network"):

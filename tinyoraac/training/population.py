@@ -43,6 +43,7 @@ import numpy as np
 
 from .. import distortions, nn, oraac
 from ..baselines import wcpg
+from ..lib.chunked_adam import ChunkedAdam
 from ..nn import Adam, tree_copy, tree_leaves, tree_map
 from ..utils import DivergenceError, TinyOraacError, TrainingInterrupted, interrupt_between_steps
 from . import online
@@ -144,7 +145,7 @@ def stack(states: list):
         first, config=config, params=tree_map(lambda *x: np.stack(x), *[st.params for st in states]),  # (P, ...)
         targets=tree_map(lambda *x: np.stack(x), *[st.targets for st in states]), opts={}, extras={})
     for k, opt in first.opts.items():
-        pop.opts[k] = Adam(pop.params[k], 1.0, opt.b1, opt.b2, opt.eps)
+        pop.opts[k] = ChunkedAdam(pop.params[k], 1.0, opt.b1, opt.b2, opt.eps)
         pop.opts[k].lr, pop.opts[k].t = opt.lr, opt.t      # lr may be 0 (a frozen actor)
         for name in ("m", "v"):
             for (_, x), *agents in zip(tree_leaves(getattr(pop.opts[k], name)),
@@ -158,13 +159,13 @@ def stack(states: list):
 
 
 def detach(states: list) -> None:
-    """Give each agent of a population its own arrays again (copies of its slices, a plain ``nn.Adam`` per
+    """Give each agent of a population its own arrays again (copies of its slices, its own ``ChunkedAdam`` per
     network with its moments and step count), as after a run alone; the population's state is no longer theirs."""
     for st in states:
         st.params, st.targets = tree_copy(st.params), tree_copy(st.targets)
         for k, opt in st.opts.items():
             if isinstance(opt, AgentAdam):
-                own = Adam(st.params[k], 1.0, opt.pop.b1, opt.pop.b2, opt.pop.eps)
+                own = ChunkedAdam(st.params[k], 1.0, opt.pop.b1, opt.pop.b2, opt.pop.eps)
                 own.load_state(opt.state())
                 own.lr = opt.lr
                 st.opts[k] = own
