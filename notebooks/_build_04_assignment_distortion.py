@@ -43,8 +43,9 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from tinyoraac import car, coursework, distortions, plots
+from tinyoraac import coursework, distortions, plots
 from tinyoraac.coursework import bandit, grader
+from tinyoraac.experiments import car
 
 QUICK = os.environ.get("TINYORAAC_NB_QUICK") == "1"
 HW = Path("hw")                                            # your folder, next to this notebook

@@ -4,6 +4,7 @@ process-wide settings stay at the edges; every file is read in one sitting (at m
     python tests/test_architecture.py        # prints the import graph, layer by layer
 """
 import ast
+import json
 import os
 import subprocess
 import sys
@@ -38,7 +39,7 @@ LAYERS = {
         "tinyoraac.coursework"],
     8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
         "tinyoraac.owcpg", "tinyoraac.behavior", "tinyoraac.fidelity"],                                                    # commands
-    9: ["tinyoraac"],   # the package's face: old module names (MOVED) and the gymnasium ids (envs/ids.py)
+    9: ["tinyoraac"],   # the package's face: the gymnasium ids (envs/ids.py)
 }
 LAYER_NAMES = {9: "the package (import tinyoraac)", 0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
                5: "loops and datasets", 6: "plots", 7: "experiments", 8: "commands"}
@@ -66,21 +67,16 @@ def layer_of(name: str) -> int:
     raise KeyError(f"{name} has no layer: add it to LAYERS in tests/test_architecture.py")
 
 
-def imports(name: str, path: Path, mods: dict) -> dict:
-    """{module: by an old name?} of the package modules ``name`` imports anywhere in its file (functions too)."""
-    import tinyoraac
+def imports(name: str, path: Path, mods: dict) -> set:
+    """The package modules ``name`` imports anywhere in its file (functions too)."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    found = {}
+    found = set()
 
     def add(target: str) -> bool:
-        head, _, rest = target.partition("tinyoraac.")
-        if not head and rest in tinyoraac.MOVED:
-            found["tinyoraac." + tinyoraac.MOVED[rest]] = True
-        elif target in mods and target != name:
-            found.setdefault(target, False)
-        else:
-            return False
-        return True
+        if target in mods and target != name:
+            found.add(target)
+            return True
+        return False
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
             base = node.module or ""
@@ -142,13 +138,55 @@ def test_no_import_circles_but_the_known_ones():
     assert [c for c in cycles(graph()) if c not in KNOWN_CIRCLES] == []
 
 
-def test_new_code_imports_moved_modules_by_their_new_path():
-    """``tinyoraac.MOVED`` keeps old names working for notebooks and older code; the package itself uses the new
-    paths."""
-    mods = modules()
-    old = [f"{n} imports {m} by its old name" for n, p in mods.items()
-           for m, by_old_name in imports(n, p, mods).items() if by_old_name]
-    assert not old
+# The names modules had before the package had folders (``wcpg`` is ``baselines.wcpg`` now): no alias keeps them
+# working, so nothing may import them. benchmarks/fingerprints.py alone tries them, after the new paths, so that it
+# runs on old code too.
+OLD_NAMES = {"wcpg", "bear", "loop", "checkpoint", "online", "replay", "population", "evaluate", "plots_offline",
+             "data_stats", "readers", "tradeoff", "data_cli", "policies_nn", "behavior_ship"}
+
+
+def _old(module: str) -> bool:
+    """Is ``module`` (``tinyoraac.wcpg``, ``tinyoraac.wcpg.x``) under an old name?"""
+    parts = module.split(".")
+    return len(parts) > 1 and parts[0] == "tinyoraac" and parts[1] in OLD_NAMES
+
+
+def _user_sources():
+    """(name, Python source) of the package, the tests, the benchmarks and the notebooks' code cells."""
+    repo = ROOT.parent
+    files = [*ROOT.rglob("*.py"), *(repo / "tests").glob("*.py"), *(repo / "notebooks").glob("*.py"),
+             *(p for p in (repo / "benchmarks").glob("*.py") if p.name != "fingerprints.py")]
+    for p in sorted(files):
+        yield str(p.relative_to(repo)), p.read_text()
+    for p in sorted((repo / "notebooks").glob("*.ipynb")):
+        cells = json.loads(p.read_text())["cells"]
+        code = ["".join(line for line in c["source"] if not line.lstrip().startswith(("%", "!")))
+                for c in cells if c["cell_type"] == "code"]
+        yield str(p.relative_to(repo)), "\n".join(code)
+
+
+def test_every_module_is_imported_by_its_own_name_and_without_a_star():
+    """No alias table and no ``from ... import *``: a reader sees where every name comes from (the commands'
+    files are command lines only; the experiments' functions are ``tinyoraac.experiments.car`` and so on)."""
+    import tinyoraac
+    assert not hasattr(tinyoraac, "MOVED")
+    with pytest.raises(AttributeError):
+        tinyoraac.wcpg
+    bad = []
+    for where, src in _user_sources():
+        for node in ast.walk(ast.parse(src)):
+            if isinstance(node, ast.ImportFrom):
+                names = {a.name for a in node.names}
+                if "*" in names:
+                    bad.append(f"{where}:{node.lineno} imports * from {'.' * node.level}{node.module or ''}")
+                if node.level == 0 and node.module == "tinyoraac" and names & OLD_NAMES:
+                    bad.append(f"{where}:{node.lineno} imports {sorted(names & OLD_NAMES)} by an old name")
+                if node.level == 0 and _old(node.module or ""):
+                    bad.append(f"{where}:{node.lineno} imports from {node.module}, an old name")
+            elif isinstance(node, ast.Import):
+                bad += [f"{where}:{node.lineno} imports {a.name}, an old name" for a in node.names
+                        if _old(a.name)]
+    assert not bad, "\n".join(bad)
 
 
 def test_the_learning_core_knows_nothing_of_populations_processes_or_commands():

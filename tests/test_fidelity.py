@@ -7,10 +7,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tinyoraac import data, fidelity as command, offline
+from tinyoraac import data, fidelity as command
 from tinyoraac.data.policies import load_policy
 from tinyoraac.envs.mujoco import make_env
-from tinyoraac.experiments import fidelity
+from tinyoraac.experiments import fidelity, offline
 from tinyoraac.metrics import cvar
 from tinyoraac.plots import close, fidelity as plots_fidelity
 from tinyoraac.training import evaluate

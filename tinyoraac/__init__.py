@@ -10,24 +10,8 @@ perturbation actor, eq. 8) and ``oraac`` (Algorithm 1: the O-RAAC update). They 
 (the datasets: ``python -m tinyoraac.data``) and ``coursework``.
 docs/architecture.md draws the layers.
 """
-import importlib
-
 from .envs import ids
 
 __version__ = "0.1.0"
 
 ids.install()  # gymnasium ids (tinyoraac/Car-v0, tinyoraac/HopperMediumRisky-v5, ...) without importing NumPy now
-
-# Modules that moved in the layout above, under their old names (``from tinyoraac import wcpg``): notebooks and
-# older code import them so. New code imports the new path.
-MOVED = {"wcpg": "baselines.wcpg", "bear": "baselines.bear", "loop": "training.loop",
-         "checkpoint": "training.checkpoint", "online": "training.online", "replay": "training.replay",
-         "population": "training.population", "evaluate": "training.evaluate", "plots_offline": "plots.offline",
-         "data_stats": "data.stats", "readers": "data.readers", "tradeoff": "data.tradeoff", "data_cli": "data.cli",
-         "policies_nn": "data.policies", "behavior_ship": "data.ship"}
-
-
-def __getattr__(name: str):
-    if name in MOVED:
-        return importlib.import_module(f".{MOVED[name]}", __name__)
-    raise AttributeError(f"module 'tinyoraac' has no attribute {name!r}")

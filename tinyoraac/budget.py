@@ -5,15 +5,14 @@
     python -m tinyoraac.budget --sweep runs/table --seeds 0 1 2 --out runs/budget   # read one folder, write another
 
 Reads the sweep folder ``--sweep`` (default runs/table) and writes budget.md and budget.json into ``--out``
-(default: the sweep folder). The study is ``tinyoraac/experiments/budget.py`` (``from tinyoraac import budget``
-gives its functions too).
+(default: the sweep folder). The study is ``tinyoraac/experiments/budget.py`` (``from tinyoraac.experiments
+import budget``).
 """
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from .experiments.budget import *  # noqa: F401,F403  (the study's names, for ``from tinyoraac import budget``)
 from .experiments.budget import ROWS, load, markdown, study
 from .lib import cli
 from .utils import TinyOraacError, check_seeds, write_json

@@ -1,6 +1,6 @@
 """``python -m tinyoraac.car``: the paper's Table 2 (Section 4.1, off-policy car), RAAC vs D4PG vs WCPG.
 
-The experiment is ``tinyoraac/experiments/car.py`` (``from tinyoraac import car`` gives its functions too); this
+The experiment is ``tinyoraac/experiments/car.py`` (``from tinyoraac.experiments import car``); this
 is its command line, the entry point that sets the process-wide settings first.
 
     python -m tinyoraac.car                        # 3 algorithms × 3 seeds, about 5½ minutes on 2 cores
@@ -25,7 +25,6 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from .experiments.car import *  # noqa: E402,F401,F403  (the experiment's names, for ``from tinyoraac import car``)
 from .experiments.car import (NAMES, RECIPE, CarConfig, Diverged, checkpoint_dir, format_table,  # noqa: E402
                               jobs_of, run, save, scaled_warmup)
 from .lib import cli  # noqa: E402

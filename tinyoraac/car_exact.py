@@ -1,6 +1,6 @@
 """``python -m tinyoraac.car_exact``: the car's exact return distributions and per-state CVaR improvement.
 
-The analysis is ``tinyoraac/experiments/car_exact.py`` (``from tinyoraac import car_exact`` gives its functions);
+The analysis is ``tinyoraac/experiments/car_exact.py`` (``from tinyoraac.experiments import car_exact``);
 this is its command line: it prints that full throttle is not a fixed point of exact per-state improvement and
 the speed-saturating policy is, the two policy families and the step-shaped action profile.
 """
@@ -10,7 +10,6 @@ import argparse
 
 import numpy as np
 
-from .experiments.car_exact import *  # noqa: F401,F403  (the analysis's names, for ``from tinyoraac import car_exact``)
 from .experiments.car_exact import action_profile, families, full_throttle, improvement, saturate, stats
 from .lib import cli
 

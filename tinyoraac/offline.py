@@ -5,7 +5,7 @@
     python -m tinyoraac.offline --out runs/mine --resume        # continue the interrupted run saved in runs/mine
     python -m tinyoraac.offline --dataset hopper-medium --quick # a pipeline check in seconds, not Table 1's numbers
 
-The run is ``tinyoraac/experiments/offline.py`` (``from tinyoraac import offline`` gives its functions too); this
+The run is ``tinyoraac/experiments/offline.py`` (``from tinyoraac.experiments import offline``); this
 is its command line, the entry point that sets the process-wide settings first. Its options are the fields of
 ``OfflineConfig`` (``lib/cli.py`` makes them, with the fields' comments as help).
 """
@@ -22,7 +22,6 @@ import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from .experiments.offline import *  # noqa: E402,F401,F403  (the run's names, for ``from tinyoraac import offline``)
 from .data.generate import DEFAULT_SIZE, QUICK_SIZE  # noqa: E402
 from .experiments.algorithms import config_class  # noqa: E402
 from .experiments.offline import ALGORITHMS, BUDGETS, OfflineConfig, label, run, saved_config  # noqa: E402

@@ -7,7 +7,7 @@
 Each run's return_distribution.png and .json go into the run's folder, or with ``--out DIR`` into ``DIR`` (one
 run) or ``DIR/<the run's path below the runs' common folder>`` (several: ``DIR/hopper-medium/O-WCPG/seed0``).
 
-The study is ``tinyoraac/experiments/owcpg.py`` (``from tinyoraac import owcpg`` gives its functions too).
+The study is ``tinyoraac/experiments/owcpg.py`` (``from tinyoraac.experiments import owcpg``).
 """
 from __future__ import annotations
 
@@ -23,7 +23,6 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from .experiments.owcpg import *  # noqa: E402,F401,F403  (the study's names, for ``from tinyoraac import owcpg``)
 from .experiments.owcpg import load_run, return_distribution  # noqa: E402
 from .lib import cli  # noqa: E402
 from .plots import offline as plots_offline  # noqa: E402

@@ -6,7 +6,7 @@
     python -m tinyoraac.table --rows O-RAAC_0.1 O-D4PG --set batch_size=64        # an agent setting, own folders
     python -m tinyoraac.table --executor dask --address tcp://HOST:8786 --out /shared/table   # on a Dask cluster
 
-The sweep is ``tinyoraac/experiments/table.py`` (``from tinyoraac import table`` gives its functions too); this is
+The sweep is ``tinyoraac/experiments/table.py`` (``from tinyoraac.experiments import table``); this is
 its command line, whose options are the fields of ``SweepConfig`` (``lib/cli.py`` makes them). It sets the
 process-wide settings first (one BLAS thread per run). Running the same command again continues the sweep:
 finished runs are skipped, stopped ones resume from their checkpoints (``--resume`` insists that there is a sweep
@@ -29,7 +29,6 @@ from pathlib import Path  # noqa: E402
 
 from .experiments import cluster  # noqa: E402  (imports Dask only when --executor dask asks for it)
 from .experiments.algorithms import BUDGETS, config_classes  # noqa: E402
-from .experiments.table import *  # noqa: E402,F401,F403  (the sweep's names, for ``from tinyoraac import table``)
 from .experiments.table import ROWS, SweepConfig, collect, current, is_done, markdown, run, write_figures  # noqa: E402
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
