@@ -223,7 +223,8 @@ def test_python_m_tinyoraac_lists_the_commands_and_each_one_runs(tmp_path):
     lines = out.stdout.splitlines()
     assert lines[0].startswith("usage: python -m tinyoraac.COMMAND")
     listed = [line.split()[0] for line in lines[lines.index("commands:") + 1:]]
-    assert listed == ["car", "car_exact", "offline", "table", "budget", "owcpg", "data", "behavior", "coursework"]
+    assert listed == ["car", "car_exact", "offline", "table", "budget", "owcpg", "fidelity", "data", "behavior",
+                      "coursework"]
     for name in listed:                                  # a module python -m runs: a file, or a package's __main__
         spec = importlib.util.find_spec(f"tinyoraac.{name}")
         assert spec is not None and (spec.submodule_search_locations is None

@@ -40,6 +40,7 @@ def parser():
     p.add_argument("--episodes", type=int, default=100, metavar="N",
                    help="rollouts of the policy from each state (default: 100)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the choice of states (default: 0)")
+    cli.add_cache(p)
     return p
 
 
@@ -72,6 +73,8 @@ def _main(argv) -> int:
         raise cli.UsageError(f"--states {a.states} --episodes {a.episodes}: give at least 1 of each")
     runs = [Path(r) for r in a.runs]
     cfgs = [check_run_dir(run, a.which) for run in runs]         # every run checked before any work
+    if a.cache:
+        cli.use_cache(a.cache)
     rows = []
     for run, cfg in zip(runs, cfgs):
         out = fidelity.check_run(run, a.which, states=a.states, episodes=a.episodes, seed=a.seed)
