@@ -74,14 +74,14 @@ def main() -> None:
     for algo in cfg.algos:
         rc = cfg.run_config(algo, 0)
         rng = np.random.default_rng(0)
-        agent = online.ALGOS[algo][0]
-        state = agent.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), rng, car.S_MEAN, car.S_STD)
+        agent, agent_cfg = car.agent_of(rc)
+        state = agent.init(agent_cfg, 2, 1, np.float32(-1), np.float32(1), rng, car.S_MEAN, car.S_STD)
         buf = filled_buffer(rc, 5000, rng)
         batches = [buf.sample(rng, rc.batch_size, state.s_mean, state.s_std) for _ in range(16)]
         i = iter(range(10 ** 9))
         up = median_ms(lambda: agent.update(state, batches[next(i) % 16], rng), iters)
         sa = median_ms(lambda: buf.sample(rng, rc.batch_size, state.s_mean, state.s_std), iters)
-        states = [agent.init(rc.agent_config(), 2, 1, np.float32(-1), np.float32(1), np.random.default_rng(s),
+        states = [agent.init(car.agent_config(rc), 2, 1, np.float32(-1), np.float32(1), np.random.default_rng(s),
                               car.S_MEAN, car.S_STD) for s in range(P)]
         pop, rngs = population.stack(states), [np.random.default_rng(s) for s in range(P)]
         j = iter(range(10 ** 9))

@@ -228,16 +228,28 @@ def _run(h) -> dict:
     return {"agent": agent(h["state"]), "log": h["log"], "episodes": h["episodes"], "evals": h["evals"]}
 
 
+def _agents(cfgs) -> tuple:
+    """The leading arguments of ``online.train`` / ``population.train`` for the car's run configs ``cfgs``: the
+    agent and its configs from the experiment's table (``car.agent_of``), or none on code whose loop held it."""
+    if not hasattr(car, "agent_of"):
+        return ()
+    agent, _ = car.agent_of(cfgs[0])
+    return agent, [car.agent_config(c) for c in cfgs]
+
+
 def case_online(out):
     solo = {}
     for algo in ("raac", "d4pg", "wcpg"):
         for c in _car_configs(algo, (0, 1, 2) if algo != "d4pg" else (0,)):
-            h = online.train(c, car_env.make, car.S_MEAN, car.S_STD, progress=False, prefix=car.drive_to_random_speed)
+            lead = _agents([c])
+            lead = (lead[0], lead[1][0]) if lead else ()
+            h = online.train(*lead, c, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+                             prefix=car.drive_to_random_speed)
             solo[algo, c.seed] = sha(_run(h))
             out[f"online.train {algo} seed {c.seed}"] = solo[algo, c.seed]
     for algo in ("raac", "wcpg"):
         cfgs = _car_configs(algo, (0, 1, 2))
-        hs = population.train(cfgs, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+        hs = population.train(*_agents(cfgs), cfgs, car_env.make, car.S_MEAN, car.S_STD, progress=False,
                               prefix=car.drive_to_random_speed)
         same = [sha(_run(h)) == solo[algo, c.seed] for c, h in zip(cfgs, hs)]
         out[f"population.train {algo} 3 seeds == solo"] = str(all(same))

@@ -175,7 +175,7 @@ def test_a_distortion_file_is_executed_once_however_many_configs_pass_it_on(tmp_
     assert ran.read_text() == "x" and agent_cfg.distortion is cfg.distortion
     assert cfg.resolved()["distortion"] == agent_cfg.to_dict()["distortion"] == spec
     run = car.CarConfig(distortion=spec).run_config("raac", 0)
-    assert run.agent_config().distortion is run.distortion and ran.read_text() == "xx"   # a second spec string
+    assert car.agent_config(run).distortion is run.distortion and ran.read_text() == "xx"   # a second spec string
     (name,) = table.distortion_rows([spec])
     try:
         jobs = table.make_jobs(["hopper-medium", "walker2d-medium"], [name], 3, tmp_path / "sweep")

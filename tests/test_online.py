@@ -4,6 +4,7 @@ import pytest
 
 from tinyoraac import distortions, nn, oraac
 from tinyoraac.baselines import wcpg
+from tinyoraac.experiments import car
 from tinyoraac.training import online
 from tinyoraac.envs import car as car_env
 from tinyoraac.utils import TinyOraacError
@@ -14,8 +15,17 @@ S_MEAN, S_STD = np.array([1.25, 1.0], np.float32), np.array([1.25, 1.0], np.floa
 
 
 def test_unknown_algorithm_lists_the_valid_ones():
+    """The car's table of algorithms (experiments/car.py) refuses a name it does not hold; the loop names none."""
     with pytest.raises(TinyOraacError, match=r"d4pg.*raac.*wcpg"):
-        online.OnlineConfig(algo="ddpg")
+        car.agent_config(online.OnlineConfig(algo="ddpg"))
+
+
+def test_the_loop_takes_the_agent_it_is_given_and_its_config():
+    cfg = online.OnlineConfig(algo="wcpg", env_steps=100, warmup=99)
+    with pytest.raises(TinyOraacError, match="O-RAAC takes a tinyoraac.oraac.Config, got a tinyoraac.baselines.wcpg"):
+        online.Run(oraac.AGENT, car.agent_config(cfg), cfg, car_env.make, progress=False)
+    run = online.Run(*car.agent_of(cfg), cfg, car_env.make, progress=False)
+    assert run.agent is wcpg.AGENT and isinstance(run.state.config, wcpg.Config) and run.state.config.alpha == 0.1
 
 
 @pytest.mark.parametrize("kw, message", [(dict(warmup=10, env_steps=10), "warmup"),
@@ -27,9 +37,9 @@ def test_bad_configurations_are_refused(kw, message):
 
 
 def test_agent_configs_of_the_three_algorithms():
-    raac = online.OnlineConfig(algo="raac", distortion="wang:-0.75").agent_config()
-    d4pg = online.OnlineConfig(algo="d4pg", distortion="wang:-0.75").agent_config()
-    w = online.OnlineConfig(algo="wcpg", alpha=0.25).agent_config()
+    raac = car.agent_config(online.OnlineConfig(algo="raac", distortion="wang:-0.75"))
+    d4pg = car.agent_config(online.OnlineConfig(algo="d4pg", distortion="wang:-0.75"))
+    w = car.agent_config(online.OnlineConfig(algo="wcpg", alpha=0.25))
     assert isinstance(raac, oraac.Config) and not raac.use_vae and raac.lam == 1.0
     assert raac.distortion.spec == "wang:-0.75"
     assert d4pg.distortion.spec == "neutral"                    # --distortion applies to RAAC only
@@ -135,8 +145,8 @@ def test_update_with_the_one_step_discount_given_equals_the_default():
              "d": (rng.random(B) < 0.3).astype(F)}
     for algo in ("raac", "wcpg"):
         cfg = online.OnlineConfig(algo=algo, batch_size=B)
-        module = online.ALGOS[algo][0]
-        states = [module.init(cfg.agent_config(), 2, 1, np.full(1, -1, F), np.ones(1, F), np.random.default_rng(1))
+        module = car.ALGOS[algo][0]
+        states = [module.init(car.agent_config(cfg), 2, 1, np.full(1, -1, F), np.ones(1, F), np.random.default_rng(1))
                   for _ in range(2)]
         g = (F(cfg.gamma) * (1 - batch["d"])).astype(F)
         module.update(states[0], batch, np.random.default_rng(2))
@@ -156,8 +166,9 @@ def test_prefix_episodes_hold_the_prefix_then_the_agent_and_end_after_explore_le
     steps = []
     cfg = online.OnlineConfig(algo="d4pg", env_steps=400, warmup=399, noise=0.0, warmup_mode="prefix",
                               explore_len=7)
-    hist = online.train(cfg, car_env.make, S_MEAN, S_STD, progress=False,
-                        prefix=lambda g: (np.array([0.5], np.float32), steps.append(int(g.integers(0, 5))) or steps[-1]))
+    hist = online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False,
+                        prefix=lambda g: (np.array([0.5], np.float32),
+                                          steps.append(int(g.integers(0, 5))) or steps[-1]))
     lengths = [e["length"] for e in hist["episodes"]]
     assert lengths == [k + 7 for k in steps[:len(lengths)]]             # each episode: its prefix, then 7 steps
     ep = hist["episodes"][0]
@@ -172,7 +183,8 @@ def test_prefix_mode_records_which_actions_were_the_agents(monkeypatch):
         rows.append((round(float(a[0]), 6), agent, end))
         return add(self, s, a, r, s2, d, agent, end)
     monkeypatch.setattr(online.ReplayBuffer, "add", spy)
-    online.train(cfg, car_env.make, S_MEAN, S_STD, progress=False, prefix=lambda g: (np.array([0.7], np.float32), 3))
+    online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False,
+                 prefix=lambda g: (np.array([0.7], np.float32), 3))
     # 3 prefix steps at 0.7, then the zero-initialised actor (a ≡ 0) for 5 steps, the last one ending the episode
     assert rows[:8] == [(0.7, False, False)] * 3 + [(0.0, True, False)] * 4 + [(0.0, True, True)]
     assert rows[8] == (0.7, False, False)
@@ -197,7 +209,7 @@ def test_bad_recipe_settings_are_refused(kw, message):
 @pytest.mark.parametrize("algo", ["raac", "wcpg"])
 def test_same_seed_same_numbers(algo):
     cfg = online.OnlineConfig(algo=algo, seed=3, env_steps=260, warmup=200, warmup_low=0.0, warmup_high=1.0)
-    h1, h2 = (online.train(cfg, car_env.make, S_MEAN, S_STD, progress=False) for _ in range(2))
+    h1, h2 = (online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False) for _ in range(2))
     assert h1["state"].step == 60
     for (_, x), (_, y) in zip(nn.tree_leaves(h1["state"].params), nn.tree_leaves(h2["state"].params)):
         np.testing.assert_array_equal(x, y)
@@ -208,7 +220,7 @@ def test_warm_up_holds_one_throttle_per_episode_and_evaluate_hook_runs():
     seen = []
     cfg = online.OnlineConfig(algo="d4pg", env_steps=300, warmup=250, noise=0.0, warmup_low=0.2, warmup_high=0.9,
                               eval_every=100)
-    hist = online.train(cfg, car_env.make, S_MEAN, S_STD, progress=False,
+    hist = online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False,
                         evaluate=lambda pi: seen.append(pi(np.zeros((3, 2), np.float32)).shape) or {"ok": 1.0})
     assert seen == [(3, 1)] * 3 and [e["env_step"] for e in hist["evals"]] == [100, 200, 300]
     ep = hist["episodes"][0]                                     # constant throttle a: x = 0.005·a·t² ≥ 2.5
@@ -218,10 +230,10 @@ def test_warm_up_holds_one_throttle_per_episode_and_evaluate_hook_runs():
 def test_custom_distortion_from_a_file_reaches_the_actor(tmp_path):
     f = tmp_path / "my_risk.py"
     f.write_text("import numpy as np\ndef beta(u, alpha=0.3):\n    return alpha * np.asarray(u)\n")
-    cfg = online.OnlineConfig(algo="raac", distortion=f"{f}:beta:alpha=0.2").agent_config()
+    cfg = car.agent_config(online.OnlineConfig(algo="raac", distortion=f"{f}:beta:alpha=0.2"))
     np.testing.assert_allclose(cfg.distortion(np.array([0.5], np.float32)), [0.1], rtol=1e-6)
     with pytest.raises(distortions.DistortionError):
-        online.OnlineConfig(algo="raac", distortion=f"{f}:nope").agent_config()
+        car.agent_config(online.OnlineConfig(algo="raac", distortion=f"{f}:nope"))
 
 
 # ------------------------------------------------------------------------------------------ learning
@@ -255,10 +267,10 @@ def test_small_kappa_learns_the_binomial_tail_that_kappa_1_flattens():
 def _final(algo, seed):
     """One run of the default car recipe (``car.CarConfig``, 16,000 steps, 30,000 updates), its greedy policy
     evaluated."""
-    from tinyoraac.experiments import car
     from tinyoraac.training import evaluate
-    hist = online.train(car.CarConfig().run_config(algo, seed), car_env.make, car.S_MEAN, car.S_STD,
-                        progress=False, prefix=car.drive_to_random_speed)
+    rc = car.CarConfig().run_config(algo, seed)
+    hist = online.train(*car.agent_of(rc), rc, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+                        prefix=car.drive_to_random_speed)
     return evaluate.summary(evaluate.evaluate(car_env.make, online.act_fn(hist), 50, seed=99))
 
 

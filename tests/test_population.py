@@ -21,13 +21,15 @@ def _configs(algo, env_steps=1300, **kw):
 
 
 def _train(cfg, **kw):
-    return online.train(cfg, car_env.make, car.S_MEAN, car.S_STD, progress=False, prefix=car.drive_to_random_speed,
-                        **kw)
+    return online.train(*car.agent_of(cfg), cfg, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+                        prefix=car.drive_to_random_speed, **kw)
 
 
 def _train_population(cfgs, **kw):
-    return population.train(cfgs, car_env.make, car.S_MEAN, car.S_STD, progress=False,
-                            prefix=car.drive_to_random_speed, **kw)
+    """The runs ``cfgs`` as one population of the first one's agent (the car's table: experiments/car.py)."""
+    agent = car.ALGOS[cfgs[0].algo][0]
+    return population.train(agent, [car.agent_config(c) for c in cfgs], cfgs, car_env.make, car.S_MEAN, car.S_STD,
+                            progress=False, prefix=car.drive_to_random_speed, **kw)
 
 
 def _assert_same_run(alone, together, what):
@@ -74,7 +76,7 @@ def test_linear_of_a_stack_is_each_layers_linear_forward_and_backward():
 def _states(cfgs):
     rng = [np.random.default_rng(c.seed) for c in cfgs]
     low, high = np.array([-1.0], np.float32), np.array([1.0], np.float32)
-    return [oraac.init(c.agent_config(), 2, 1, low, high, g) for c, g in zip(cfgs, rng)]
+    return [oraac.init(car.agent_config(c), 2, 1, low, high, g) for c, g in zip(cfgs, rng)]
 
 
 def test_agents_of_a_population_are_views_of_its_slices():
@@ -101,8 +103,10 @@ def test_populations_refuse_agents_that_differ_in_more_than_the_seed():
     from tinyoraac.baselines import bear
     with pytest.raises(TinyOraacError, match="bear"):
         population.stack([bear.init(bear.Config(seed=s), 3, 1, -1.0, 1.0, s) for s in (0, 1)])
-    with pytest.raises(TinyOraacError, match="one agent"):
-        _train_population([a, online.OnlineConfig(**{**b.__dict__, "algo": "wcpg"})])
+    with pytest.raises(TinyOraacError, match="O-RAAC takes a tinyoraac.oraac.Config, got a tinyoraac.baselines.wcpg"):
+        _train_population([a, online.OnlineConfig(**{**b.__dict__, "algo": "wcpg"})])     # one agent per population
+    with pytest.raises(TinyOraacError, match="one agent config per run: 1 for 2 runs"):
+        population.train(oraac.AGENT, [car.agent_config(a)], [a, b], car_env.make, progress=False)
 
 
 def test_raac_and_d4pg_train_as_one_population_each_its_own_run():

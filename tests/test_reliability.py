@@ -546,11 +546,13 @@ def test_behaviour_training_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("recipe", [{}, dict(warmup_mode="prefix", prefix_prob=0.5, explore_len=15, n_step=5)])
 def test_the_online_car_loop_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch, recipe):
+    from tinyoraac.experiments import car
     from tinyoraac.training import online
     from tinyoraac.envs import car as car_env
     from tinyoraac.utils import TrainingInterrupted
     cfg = online.OnlineConfig(algo="raac", env_steps=700, warmup=300, batch_size=32, log_every=50, **recipe)
-    full = online.train(cfg, car_env.make, progress=False)
+    raac = car.agent_of(cfg)
+    full = online.train(*raac, cfg, car_env.make, progress=False)
     real_save, saves = checkpoint.save_online, []
 
     def save_then_ctrl_c(*args):
@@ -560,9 +562,9 @@ def test_the_online_car_loop_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch,
             os.kill(os.getpid(), signal.SIGINT)        # Ctrl-C just after the checkpoint of step 400
     monkeypatch.setattr(checkpoint, "save_online", save_then_ctrl_c)
     with pytest.raises(TrainingInterrupted, match="interrupted at step 400"):
-        online.train(cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200)
+        online.train(*raac, cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200)
     monkeypatch.setattr(checkpoint, "save_online", real_save)
-    resumed = online.train(cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200,
+    resumed = online.train(*raac, cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200,
                            resume=True)
     for (path, x), (_, y) in zip(nn.tree_leaves(full["state"].params), nn.tree_leaves(resumed["state"].params)):
         np.testing.assert_array_equal(x, y, err_msg=path)

@@ -10,8 +10,10 @@ An agent is an :class:`Agent`, a name, a config class and three functions:
 ``"g"`` (B,), each sample's bootstrap discount (n-step returns); ``metrics`` are the update's losses and the mean
 Bellman target, as NumPy numbers (the loops record them as floats). The agents: ``oraac.AGENT`` (O-RAAC, O-D4PG,
 RAAC and VAE by configuration), ``baselines.wcpg.AGENT`` (WCPG; O-WCPG with ``use_vae``), ``baselines.bear.AGENT``.
-Loops take an agent and a config: ``training.loop.train(agent, config, dataset, ...)`` offline (every agent's
-``train`` is that), ``training.online.train`` on an environment, ``training.population.train`` for seeds in lockstep.
+Loops take an agent and a config and name no agent: ``training.loop.train(agent, config, dataset, ...)`` offline
+(every agent's ``train`` is that), ``training.online.train(agent, config, online_config, make_env, ...)`` on an
+environment, ``training.population.train`` for seeds in lockstep (of agents whose config's ``trains_alone()`` is
+None).
 
 Configs share :class:`AgentConfig` (the fields of every agent: seed, γ, μ, learning rates, batch, networks, the
 loop's budget); agents with O-RAAC's actor (``tinyoraac.actor``) extend :class:`PerturbationConfig`.
@@ -74,6 +76,13 @@ class AgentConfig:
         at_least_one(self, "batch_size", "actor_hidden", "vae_hidden", "vae_latent")
         if not (isinstance(self.eval_start, (int, np.integer)) and self.eval_start >= 0):
             raise TinyOraacError(f"eval_start must be a whole number ≥ 0, got {self.eval_start!r}")
+
+    def trains_alone(self) -> str | None:
+        """Why agents of this config cannot be trained as one stack of networks (``training/population.py``), or
+        None if they can. An agent whose update serves a stack (its axes counted from the end, its dense layers
+        ``nn``'s) says so by returning None; by default an agent trains alone."""
+        return (f"{type(self).__module__}.{type(self).__name__} trains alone: its agent does not declare that its "
+                f"update serves a stack of agents (Config.trains_alone)")
 
     def to_dict(self) -> dict:
         """Every field, a distortion by its label (what checkpoints compare and histories record)."""

@@ -25,11 +25,11 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from .experiments.car import (NAMES, RECIPE, CarConfig, Diverged, checkpoint_dir, format_table,  # noqa: E402
-                              jobs_of, run, save, scaled_warmup)
+from .experiments.car import (ALGOS, NAMES, RECIPE, CarConfig, Diverged, checkpoint_dir,  # noqa: E402
+                              format_table, jobs_of, run, save, scaled_warmup)
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
-from .training.online import ALGOS, OnlineConfig  # noqa: E402
+from .training.online import OnlineConfig  # noqa: E402
 
 PROG = "python -m tinyoraac.car"
 FIELDS = ["algos", "seeds", "distortion", "env_steps", "warmup", "eval_episodes", "workers", "population",

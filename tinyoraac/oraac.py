@@ -69,6 +69,10 @@ class Config(PerturbationConfig):
                      "critic_f_hidden", "critic_merge", "n_action_samples")
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
 
+    def trains_alone(self) -> str | None:
+        """O-RAAC's update serves a stack of agents (``agent.AgentConfig.trains_alone``), but for BCQ's best of n."""
+        return "BCQ's best of n (n_action_samples > 1) trains alone" if self.n_action_samples > 1 else None
+
 
 def init(config: Config, S: int, A: int, low, high, rng, s_mean=None, s_std=None) -> TrainState:
     """Fresh networks for state dim S, action dim A and bounds [low, high]."""

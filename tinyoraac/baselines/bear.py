@@ -71,6 +71,11 @@ class Config(AgentConfig):
                                         batch_size=100, steps=200_000, warmstart_steps=20_000,
                                         lr_alpha=1e-3)}
 
+    def trains_alone(self) -> str:
+        """Why BEAR cannot be stacked (``agent.AgentConfig.trains_alone``)."""
+        return ("BEAR (tinyoraac.baselines.bear) trains alone: its Q-ensemble is a leading axis of its own "
+                "(reductions over axis 0) and its update turns batch statistics into Python floats")
+
     def __post_init__(self):
         super().__post_init__()
         for name, allowed in (("kernel", sorted(SIGMA)), ("q_reduce", ["min", "mean"])):

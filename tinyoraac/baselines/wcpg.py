@@ -53,6 +53,10 @@ class Config(PerturbationConfig):
             raise TinyOraacError(f"alpha must be in (0, 1], got {self.alpha}")
         at_least_one(self, "critic_width")
 
+    def trains_alone(self) -> None:
+        """WCPG's update serves a stack of agents (``agent.AgentConfig.trains_alone``)."""
+        return None
+
 
 def cvar_factor(alpha: float) -> float:
     """φ(Φ⁻¹(α))/α: CVaR_α of N(μ, σ²) is μ − σ·cvar_factor(α) (1.755 for α = 0.1)."""

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import distortions
+from .. import distortions, oraac
+from ..baselines import wcpg
 from ..envs import car as car_env
 from ..lib import process
 from ..metrics import mean_std
@@ -35,6 +36,11 @@ from ..training import checkpoint, evaluate, online, population
 from ..utils import NONNEGATIVE, DivergenceError, Progress, TinyOraacError, check_fields, check_seeds, write_json
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
+# The car's algorithms: name -> (agent, its variant); D4PG is RAAC's agent with the neutral distortion (agent_config)
+#   RAAC  IQN critic, actor maximising CVaR_0.1 of Z (any distortion), no VAE     oraac.Config.preset(algo="raac")
+#   D4PG  RAAC with the neutral distortion: IQN critic, mean actor                   (Barth-Maron et al. 2018)
+#   WCPG  Gaussian critic (mean and second moment), actor on the Gaussian CVaR_0.1  wcpg.Config.preset(algo="wcpg")
+ALGOS = {"raac": (oraac.AGENT, "raac"), "d4pg": (oraac.AGENT, "raac"), "wcpg": (wcpg.AGENT, "wcpg")}
 METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
 S_MEAN = np.array([1.25, 1.0], np.float32)   # fixed state scales: (x − 1.25)/1.25 and (v − 1)/0.1, so that the
 S_STD = np.array([1.25, 0.1], np.float32)    # networks resolve the speed limit v = 1 (a fine within 0.05 of it)
@@ -60,6 +66,28 @@ RECIPE = dict(
 ACTOR_DELAY, SHORT_RUN_DELAY = 6000, 0.2
 
 
+def agent_config(rc: online.OnlineConfig):
+    """The agent's own Config of the online run ``rc`` (oraac.Config for RAAC and D4PG, wcpg.Config for WCPG)."""
+    if rc.algo not in ALGOS:
+        raise TinyOraacError(f"unknown algorithm {rc.algo!r}; choose one of {sorted(ALGOS)}")
+    agent, variant = ALGOS[rc.algo]
+    kw = dict(seed=rc.seed, gamma=rc.gamma, mu=rc.mu, reward_scale=rc.reward_scale, batch_size=rc.batch_size,
+              actor_every=rc.actor_every, critic_width=rc.critic_width, actor_hidden=tuple(rc.actor_hidden),
+              lr_actor=rc.lr_actor, lr_critic=rc.lr_critic, normalize_states=False)
+    if agent is oraac.AGENT:
+        kw.update(n_quantiles=rc.n_quantiles, n_target_quantiles=rc.n_quantiles, kappa=rc.kappa,
+                  n_actor_quantiles=rc.n_actor_quantiles, critic_merge=rc.critic_merge,
+                  distortion=rc.distortion if rc.algo == "raac" else "neutral")
+    else:
+        kw["alpha"] = rc.alpha
+    return agent.Config.preset("cpu", variant, **kw)
+
+
+def agent_of(rc: online.OnlineConfig) -> tuple:
+    """``(agent, its config)`` of the online run ``rc``: the first two arguments of ``online.train``."""
+    return ALGOS[rc.algo][0], agent_config(rc)
+
+
 def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
     """The exploratory prefix of a training episode: from rest, hold a throttle c ~ U[0.3, 1] until a speed
     u ~ U[0, 1.5], i.e. for k = ⌊u/(c Δt)⌋ steps; then the agent drives. Episodes thus hand over to the agent at
@@ -71,7 +99,7 @@ def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
 @dataclass
 class CarConfig:
     """The car experiment: which runs, how long, how evaluated. Agent hyperparameters live in ``online``."""
-    algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of online.ALGOS)
+    algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of ALGOS)
     seeds: tuple = (0, 1, 2)                    # training seeds (the paper's 5: --seeds 0 1 2 3 4, ~7½ minutes)
     distortion: str = "cvar:0.1"                # RAAC's risk distortion (spec, file.py:fn or module:fn)
     env_steps: int = 16000                      # environment interactions per run, warm-up included
@@ -105,9 +133,9 @@ class CarConfig:
 
     def check(self) -> None:
         """Every setting in its domain, before any work: a TinyOraacError naming the first that is not."""
-        bad = [a for a in self.algos if a not in online.ALGOS]
+        bad = [a for a in self.algos if a not in ALGOS]
         if bad or not self.algos:
-            raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(online.ALGOS)}")
+            raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(ALGOS)}")
         check_seeds(self.seeds)
         check_fields(self, counts=("env_steps", "eval_episodes", "workers"), what="car setting",
                      domains={name: (f"≥ 0 (0: {zero})", NONNEGATIVE[1]) for name, zero in (
@@ -159,8 +187,8 @@ def final_agent(cfg: CarConfig, algo: str, seed: int):
     if not checkpoint.exists(folder):
         raise TinyOraacError(f"no checkpoint of {NAMES.get(algo, algo)} seed {seed} in {folder}: train it first "
                              f"(car.run with checkpoint_every > 0 and out={cfg.out!r})")
-    r = online.Run(rc, car_env.make, S_MEAN, S_STD, progress=False, resume=True, checkpoint_dir=folder,
-                   prefix=drive_to_random_speed)
+    r = online.Run(*agent_of(rc), rc, car_env.make, S_MEAN, S_STD, progress=False, resume=True,
+                   checkpoint_dir=folder, prefix=drive_to_random_speed)
     return rc, r.agent, r.state
 
 
@@ -168,19 +196,21 @@ def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[
     """Train one algorithm on ``seeds`` (several: as one ``population``, the same numbers as one by one, faster),
     evaluate each final policy; one ``_evaluate_run`` result per seed, plain data (it crosses process boundaries).
     A seed that diverges gives ``{"algo", "seed", "error"}`` instead; the others train on."""
-    rcs = [cfg.run_config(algo, s) for s in seeds]
+    rcs, agent = [cfg.run_config(algo, s) for s in seeds], ALGOS[algo][0]
     t0 = time.time()
     dirs = [checkpoint_dir(cfg, algo, s) if cfg.checkpoint_every else None for s in seeds]
     kw = dict(checkpoint_every=cfg.checkpoint_every, resume=cfg.resume, prefix=drive_to_random_speed,
               evaluate=trace if cfg.trace_every else None)
     if len(seeds) == 1:
         try:
-            hists = [online.train(rcs[0], car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dir=dirs[0],
-                                  desc=f"{NAMES[algo]} seed {seeds[0]}", **kw)]
+            hists = [online.train(agent, agent_config(rcs[0]), rcs[0], car_env.make, S_MEAN, S_STD,
+                                  progress=progress, checkpoint_dir=dirs[0], desc=f"{NAMES[algo]} seed {seeds[0]}",
+                                  **kw)]
         except DivergenceError as e:
             hists = [e]
     else:
-        hists = population.train(rcs, car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dirs=dirs,
+        hists = population.train(agent, [agent_config(rc) for rc in rcs], rcs, car_env.make, S_MEAN, S_STD,
+                                 progress=progress, checkpoint_dirs=dirs,
                                  descs=[f"{NAMES[algo]} seeds {', '.join(map(str, seeds))}"] * len(seeds), **kw)
     train_s = time.time() - t0
     return [{"algo": algo, "seed": int(seed), "error": str(hist)} if isinstance(hist, DivergenceError)

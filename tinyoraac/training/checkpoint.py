@@ -137,38 +137,17 @@ def load(folder, state, rng: np.random.Generator) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# An online run (``training.online.Run``): also its replay buffer, environment and loop variables
+# An online run (``training.online.Run``): also its replay buffer, environment and loop variables, which the run
+# itself turns into arrays and JSON (``Run.state_tree``) and back (``Run.restore``)
 # ---------------------------------------------------------------------------------------------------------------
-LOOP_VARIABLES = ("ep_return", "ep_len", "ep_risky", "plen")
-
-
 def save_online(folder, run, t: int) -> Path:
     """Write ``run`` (an ``online.Run``) as it stands before environment step ``t``."""
-    buf = run.buf
-    tree = {**agent_tree(run.state), "buffer": {k: getattr(buf, k) for k in buf.FIELDS}, "obs": run.obs,
-            "held": run.held}
-    meta = {"config": run.history["config"], "step": run.state.step, "rng": run.rng.bit_generator.state,
-            "env": run.env.get_state(), "buffer": [buf.n, buf.i],
-            "history": {k: run.history[k] for k in ("log", "episodes", "evals")},
-            "loop": {"t": t, **{k: getattr(run, k) for k in LOOP_VARIABLES}}}
-    return save_raw(folder, tree, meta)
+    return save_raw(folder, *run.state_tree(t))
 
 
 def load_online(folder, run) -> None:
     """Restore ``save_online``'s file into a freshly made ``run`` (in place); it continues at ``run.t0``."""
-    tree, meta = load_raw(folder)
-    if meta["config"] != jsonable(run.history["config"]):
-        raise CheckpointMismatch(f"{folder} holds an online run with other settings")
-    restore_agent(run.state, tree, meta["step"])
-    for k in run.buf.FIELDS:
-        getattr(run.buf, k)[...] = tree["buffer"][k]
-    run.buf.n, run.buf.i = meta["buffer"]
-    run.rng.bit_generator.state = meta["rng"]
-    run.env.set_state(meta["env"])
-    run.history.update(meta["history"])
-    run.t0, run.obs, run.held = meta["loop"]["t"], tree["obs"], tree["held"]
-    for k in LOOP_VARIABLES:
-        setattr(run, k, meta["loop"][k])
+    run.restore(*load_raw(folder))
 
 
 def copy_into(dst, src) -> None:

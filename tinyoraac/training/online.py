@@ -1,8 +1,8 @@
-"""The off-policy setting of Section 4.1 ("without the offline layer"): an online loop shared by three agents.
+"""The off-policy setting of Section 4.1 ("without the offline layer"): an online loop for any agent.
 
-    RAAC  IQN critic, actor maximising CVaR_0.1 of Z (any distortion), no VAE     oraac.Config.preset(algo="raac")
-    D4PG  RAAC with the neutral distortion: IQN critic, mean actor                   (Barth-Maron et al. 2018)
-    WCPG  Gaussian critic (mean and second moment), actor on the Gaussian CVaR_0.1  wcpg.Config.preset(algo="wcpg")
+The loop takes an ``agent.Agent`` and that agent's config, and names no agent: the car's three (RAAC, D4PG and
+WCPG), and how an ``OnlineConfig`` becomes each one's config, are the experiment's table
+(``tinyoraac.experiments.car.ALGOS`` and ``agent_config``).
 
 The loop (as in DDPG / TD3): ``warmup`` steps of exploratory actions fill the replay buffer, then at every
 environment step the agent acts (its deterministic policy plus Gaussian noise σ, clipped to the action box),
@@ -30,8 +30,8 @@ Choices the paper does not specify, and why (each is a field of ``OnlineConfig``
   the car's experiment uses exploratory prefixes, 20-step returns and a frozen actor at first
   (``tinyoraac.experiments.car.RECIPE``, explained in ``docs/car.md``).
 
-``train(config, make_env) -> history`` is the whole experiment for one agent and one seed; all randomness comes
-from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The loop is a :class:`Run`
+``train(agent, agent_config, config, make_env) -> history`` is the whole experiment for one agent and one seed;
+all randomness comes from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The loop is a :class:`Run`
 advanced one environment step at a time, by ``train`` for one run and by ``population.train`` for several."""
 from __future__ import annotations
 
@@ -40,16 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import distortions, oraac
-from ..baselines import wcpg
+from .. import distortions
 from ..nn import F32, check_finite
 from ..utils import (NONNEGATIVE, OPEN_UNIT, POSITIVE, UNIT, DivergenceError, Progress, TinyOraacError,
                      TrainingInterrupted, check_fields, interrupt_between_steps)
 from . import checkpoint
 from .replay import ReplayBuffer
-
-# name -> (agent, its preset algo)
-ALGOS = {"raac": (oraac.AGENT, "raac"), "d4pg": (oraac.AGENT, "raac"), "wcpg": (wcpg.AGENT, "wcpg")}
 
 # What OnlineConfig refuses before a run starts: settings that count something (≥ 1), the domains of the others.
 COUNTS = ("batch_size", "n_quantiles", "n_actor_quantiles", "critic_width", "buffer_size", "updates_per_step",
@@ -63,7 +59,7 @@ DOMAINS = {"gamma": UNIT, "prefix_prob": UNIT, "alpha": OPEN_UNIT, "mu": OPEN_UN
 @dataclass
 class OnlineConfig:
     """One online run. Defaults are the car's (Appendix "Architectures": embeddings 64, actor 64-64)."""
-    algo: str = "raac"                  # agent: "raac", "d4pg" or "wcpg"
+    algo: str = "raac"                  # the algorithm's name (the car's: "raac", "d4pg", "wcpg"; experiments/car.py)
     seed: int = 0                       # seed of the run's one random generator
     env_steps: int = 6000               # environment interactions, warm-up included
     warmup: int = 1000                  # first steps: exploratory (warm-up) actions instead of the actor's
@@ -100,8 +96,6 @@ class OnlineConfig:
     eval_every: int = 0                 # call ``evaluate`` every this many environment steps (0: never)
 
     def __post_init__(self):
-        if self.algo not in ALGOS:
-            raise TinyOraacError(f"unknown algorithm {self.algo!r}; choose one of {sorted(ALGOS)}")
         if self.warmup_mode not in ("constant", "uniform", "prefix"):
             raise TinyOraacError(f"warmup_mode must be 'constant', 'uniform' or 'prefix', got {self.warmup_mode!r}")
         if not 0 <= self.warmup < self.env_steps:
@@ -116,42 +110,35 @@ class OnlineConfig:
                                  f"or a smaller batch (--set batch_size=...)")
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
 
-    def agent_config(self):
-        """The agent's own Config (oraac.Config for RAAC/D4PG, wcpg.Config for WCPG)."""
-        agent, preset = ALGOS[self.algo]
-        kw = dict(seed=self.seed, gamma=self.gamma, mu=self.mu, reward_scale=self.reward_scale,
-                  batch_size=self.batch_size, actor_every=self.actor_every, critic_width=self.critic_width,
-                  actor_hidden=tuple(self.actor_hidden), lr_actor=self.lr_actor, lr_critic=self.lr_critic,
-                  normalize_states=False)
-        if agent is oraac.AGENT:
-            kw.update(n_quantiles=self.n_quantiles, n_target_quantiles=self.n_quantiles, kappa=self.kappa,
-                      n_actor_quantiles=self.n_actor_quantiles, critic_merge=self.critic_merge,
-                      distortion=self.distortion if self.algo == "raac" else "neutral")
-        else:
-            kw["alpha"] = self.alpha
-        return agent.Config.preset("cpu", preset, **kw)
-
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "distortion": distortions.label(self.distortion)}
 
 
+# What a checkpoint keeps of the episode under way, besides the observation and the held action (``state_tree``)
+LOOP_VARIABLES = ("ep_return", "ep_len", "ep_risky", "plen")
+
+
 class Run:
-    """One online run of ``config`` on ``make_env()``: its generator, environment, agent, replay buffer and history.
+    """One online run of ``agent`` (an ``agent.Agent``, with its config ``agent_config``) under the loop settings
+    ``config`` on ``make_env()``: its generator, environment, agent, replay buffer and history.
 
     Environment step t is ``begin(t)`` (a checkpoint when one is due), ``interact(t)`` (act, store the transition;
     it returns the number of updates due now), that many updates of ``agent`` on ``sample()`` recorded with
     ``record``, and ``end(t)`` (progress, evaluation, the episode's end). ``train`` below does exactly that."""
 
-    def __init__(self, config: OnlineConfig, make_env, s_mean=None, s_std=None, *, evaluate=None,
-                 progress: bool = True, desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0,
-                 resume: bool = False, prefix=None):
+    def __init__(self, agent, agent_config, config: OnlineConfig, make_env, s_mean=None, s_std=None, *,
+                 evaluate=None, progress: bool = True, desc: str | None = None, checkpoint_dir=None,
+                 checkpoint_every: int = 0, resume: bool = False, prefix=None):
+        if not isinstance(agent_config, agent.Config):
+            raise TinyOraacError(f"{agent.name} takes a {agent.Config.__module__}.{agent.Config.__name__}, got a "
+                                 f"{type(agent_config).__module__}.{type(agent_config).__name__}")
         self.config, self.evaluate, self.dir, self.every = config, evaluate, checkpoint_dir, checkpoint_every
-        self.agent = ALGOS[config.algo][0]
+        self.agent = agent
         self.rng = rng = np.random.default_rng(config.seed)
         self.env = make_env()
         S, self.A = self.env.observation_space.shape[0], self.env.action_space.shape[0]
         self.low, self.high = (x.astype(F32) for x in (self.env.action_space.low, self.env.action_space.high))
-        self.state = self.agent.init(config.agent_config(), S, self.A, self.low, self.high, rng, s_mean, s_std)
+        self.state = agent.init(agent_config, S, self.A, self.low, self.high, rng, s_mean, s_std)
         if config.actor_zero_init:  # a ≡ centre (the car coasts): see the module docstring
             for net in (self.state.params["actor"], self.state.targets["actor"]):
                 net[-1]["W"][...], net[-1]["b"][...] = 0.0, 0.0
@@ -186,6 +173,35 @@ class Run:
     def save(self, t: int) -> None:
         if self.dir is not None:
             checkpoint.save_online(self.dir, self, t)
+
+    def state_tree(self, t: int) -> tuple[dict, dict]:
+        """``(tree, meta)`` of the run as it stands before environment step ``t``: the agent's arrays, the replay
+        buffer, the observation and held action (arrays), and the settings, generator, environment, buffer
+        position, history and episode under way (JSON). What ``checkpoint.save_online`` writes."""
+        buf = self.buf
+        tree = {**checkpoint.agent_tree(self.state), "buffer": {k: getattr(buf, k) for k in buf.FIELDS},
+                "obs": self.obs, "held": self.held}
+        meta = {"config": self.history["config"], "step": self.state.step, "rng": self.rng.bit_generator.state,
+                "env": self.env.get_state(), "buffer": [buf.n, buf.i],
+                "history": {k: self.history[k] for k in ("log", "episodes", "evals")},
+                "loop": {"t": t, **{k: getattr(self, k) for k in LOOP_VARIABLES}}}
+        return tree, meta
+
+    def restore(self, tree: dict, meta: dict) -> None:
+        """Put ``state_tree``'s ``(tree, meta)`` back into this freshly made run (in place); it continues at
+        ``t0``. Refuses (``checkpoint.CheckpointMismatch``) a run saved with other settings."""
+        if meta["config"] != checkpoint.jsonable(self.history["config"]):
+            raise checkpoint.CheckpointMismatch(f"{self.dir} holds an online run with other settings")
+        checkpoint.restore_agent(self.state, tree, meta["step"])
+        for k in self.buf.FIELDS:
+            getattr(self.buf, k)[...] = tree["buffer"][k]
+        self.buf.n, self.buf.i = meta["buffer"]
+        self.rng.bit_generator.state = meta["rng"]
+        self.env.set_state(meta["env"])
+        self.history.update(meta["history"])
+        self.t0, self.obs, self.held = meta["loop"]["t"], tree["obs"], tree["held"]
+        for k in LOOP_VARIABLES:
+            setattr(self, k, meta["loop"][k])
 
     def begin(self, t: int, stop: bool = False) -> None:
         """Before environment step t: a checkpoint every ``checkpoint_every`` steps, or when ``stop`` (Ctrl-C)."""
@@ -259,10 +275,11 @@ class Run:
         return self.history
 
 
-def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
-          desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0, resume: bool = False,
-          prefix=None) -> dict:
-    """Run ``config.env_steps`` interactions with ``make_env()``; returns the history.
+def train(agent, agent_config, config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None,
+          progress: bool = True, desc: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0,
+          resume: bool = False, prefix=None) -> dict:
+    """Run ``config.env_steps`` interactions of ``agent`` (an ``agent.Agent``) configured by ``agent_config`` with
+    ``make_env()``; returns the history.
 
     ``s_mean``, ``s_std`` (S,) fix the state normalisation (None: identity). ``evaluate(act_fn) -> dict``
     (optional) is called every ``config.eval_every`` environment steps with the deterministic policy on raw
@@ -273,8 +290,9 @@ def train(config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None
     ``resume=True`` continues it to exactly the parameters of an uninterrupted run; the environment must have
     ``get_state`` / ``set_state`` (the car has). ``prefix(rng) -> (action (A,), steps)``: see the module docstring.
     """
-    run = Run(config, make_env, s_mean, s_std, evaluate=evaluate, progress=progress, desc=desc,
-              checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
+    run = Run(agent, agent_config, config, make_env, s_mean, s_std, evaluate=evaluate, progress=progress,
+              desc=desc, checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume,
+              prefix=prefix)
     with interrupt_between_steps() as ctrl_c, run.bar:   # (a saturated actor's tanh: nn.tanh, no overflow warning)
         for t in run.steps():
             run.begin(t, ctrl_c.requested)

@@ -30,10 +30,12 @@ serve a stack, all of it here or named here:
 How the agents stay usable: ``stack`` builds the population's ``TrainState`` and then points every agent's
 parameters, targets and Adam moments at *views* of its slice of the stacked arrays, so ``act``, evaluation and
 checkpoints of an agent work as before while the population trains; ``detach`` gives each agent its own arrays
-again. Supported (``unsupported`` says why not): the agents of ``oraac`` (O-RAAC, O-D4PG, RAAC, VAE; with BCQ's
-best of n, ``n_action_samples`` > 1, they train alone) and of ``baselines.wcpg`` (WCPG, O-WCPG), with configs equal
-up to the seed and the distortion. BEAR trains alone: its Q-ensemble is a leading axis of its own (reductions
-over axis 0) and its update turns batch statistics into Python floats (the MMD, the Lagrange multiplier).
+again. An agent says whether its update serves a stack: its config's ``trains_alone()`` is None, or the reason it
+trains alone (``agent.AgentConfig``; ``unsupported`` asks it, and this module names no agent). The agents of
+``oraac`` (O-RAAC, O-D4PG, RAAC, VAE; with BCQ's best of n, ``n_action_samples`` > 1, they train alone) and of
+``baselines.wcpg`` (WCPG, O-WCPG) serve one, with configs equal up to the seed and the distortion. BEAR trains
+alone: its Q-ensemble is a leading axis of its own (reductions over axis 0) and its update turns batch statistics
+into Python floats (the MMD, the Lagrange multiplier).
 """
 from __future__ import annotations
 
@@ -41,8 +43,7 @@ import dataclasses
 
 import numpy as np
 
-from .. import distortions, nn, oraac
-from ..baselines import wcpg
+from .. import distortions, nn
 from ..lib.chunked_adam import ChunkedAdam
 from ..nn import Adam, tree_copy, tree_leaves, tree_map
 from ..utils import DivergenceError, TinyOraacError, TrainingInterrupted, interrupt_between_steps
@@ -113,12 +114,7 @@ def unsupported(config) -> str | None:
     """Why an agent of ``config`` cannot train in a population, or None if it can (module docstring)."""
     if not nn.FUSED:
         return "populations need nn.FUSED (the fused dense layer multiplies each agent's own rows)"
-    if type(config) not in (oraac.Config, wcpg.Config):
-        return (f"populations train the agents of oraac and baselines.wcpg, not {type(config).__module__}."
-                f"{type(config).__name__} (train it alone)")
-    if getattr(config, "n_action_samples", 1) > 1:
-        return "BCQ's best of n (n_action_samples > 1) trains alone"
-    return None
+    return config.trains_alone()
 
 
 def stack(states: list):
@@ -215,14 +211,16 @@ class Snapshot:
             g.bit_generator.state = saved
 
 
-def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
-          descs: list | None = None, checkpoint_dirs: list | None = None, checkpoint_every: int = 0,
-          resume: bool = False, prefix=None) -> list:
-    """``online.train`` for each of ``configs`` (one agent on several seeds or distortions, e.g. RAAC beside D4PG),
-    in lockstep with one update for all; returns for each its history, exactly the one
-    ``online.train(configs[p], ...)`` returns alone, or the ``DivergenceError`` that stopped it.
+def train(agent, agent_configs: list, configs: list, make_env, s_mean=None, s_std=None, evaluate=None,
+          progress: bool = True, descs: list | None = None, checkpoint_dirs: list | None = None,
+          checkpoint_every: int = 0, resume: bool = False, prefix=None) -> list:
+    """``online.train`` of ``agent`` for each pair of ``agent_configs`` and ``configs`` (one agent on several seeds
+    or distortions, e.g. RAAC beside D4PG), in lockstep with one update for all; returns for each its history,
+    exactly the one ``online.train(agent, agent_configs[p], configs[p], ...)`` returns alone, or the
+    ``DivergenceError`` that stopped it.
 
-    Per-run arguments are lists (``descs``, ``checkpoint_dirs``: one per config); the others are shared. Only the
+    Per-run arguments are lists (``agent_configs``, ``configs``, ``descs``, ``checkpoint_dirs``: one per run); the
+    others are shared. Only the
     first run shows progress. Ctrl-C stops every run at the same step with a checkpoint, so ``resume=True``
     continues them together. **Divergence**, as in ``population_offline``: a run alone stops with a
     ``DivergenceError`` when an update meets a NaN or inf; here the others go on. Before each update the
@@ -232,17 +230,18 @@ def train(configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progr
     P = len(configs)
     if P == 0:
         raise TinyOraacError("give at least one config")
+    if len(agent_configs) != P:
+        raise TinyOraacError(f"give one agent config per run: {len(agent_configs)} for {P} runs")
     _same_but(configs, "runs", MAY_DIFFER + ("algo",))
-    if len({online.ALGOS[c.algo][0] for c in configs}) > 1:
-        raise TinyOraacError("the runs of a population need one agent (RAAC and D4PG share one, WCPG is another)")
     descs, dirs = descs or [None] * P, checkpoint_dirs or [None] * P
-    runs = [online.Run(c, make_env, s_mean, s_std, evaluate=evaluate, progress=progress and p == 0, desc=descs[p],
-                       checkpoint_dir=dirs[p], checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
-            for p, c in enumerate(configs)]
+    runs = [online.Run(agent, a, c, make_env, s_mean, s_std, evaluate=evaluate, progress=progress and p == 0,
+                       desc=descs[p], checkpoint_dir=dirs[p], checkpoint_every=checkpoint_every, resume=resume,
+                       prefix=prefix)
+            for p, (a, c) in enumerate(zip(agent_configs, configs))]
     if len({run.t0 for run in runs}) > 1:
         raise TinyOraacError("the runs of a population were saved at different steps; resume them one by one")
     failed: dict = {}                                # id(run) -> the DivergenceError that stopped it
-    active, agent = list(runs), runs[0].agent
+    active = list(runs)
     pop = stack([run.state for run in active])
     snapshot = Snapshot(pop)
     with interrupt_between_steps() as ctrl_c, runs[0].bar:
