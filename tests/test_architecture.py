@@ -26,7 +26,7 @@ LAYERS = {
     4: ["tinyoraac.oraac", "tinyoraac.baselines", "tinyoraac.baselines.wcpg", "tinyoraac.baselines.bear"],  # agents
     5: ["tinyoraac.training.online", "tinyoraac.training.replay", "tinyoraac.training.population",
         "tinyoraac.training.population_offline",
-        "tinyoraac.training.evaluate",                                                               # loops
+        "tinyoraac.training.evaluate",                                                  # loops (no agent: NOT_ON)
         "tinyoraac.data", "tinyoraac.data.policies", "tinyoraac.data.ars", "tinyoraac.data.ship",
         "tinyoraac.data.schema", "tinyoraac.data.tradeoff", "tinyoraac.data.stats", "tinyoraac.data.readers",
         "tinyoraac.data.generate", "tinyoraac.data.export", "tinyoraac.data.cli", "tinyoraac.data.__main__"],                 # datasets
@@ -41,6 +41,10 @@ LAYERS = {
         "tinyoraac.owcpg", "tinyoraac.behavior", "tinyoraac.fidelity"],                                                    # commands
     9: ["tinyoraac"],   # the package's face: the gymnasium ids (envs/ids.py)
 }
+# Layers below a layer that it may still not import. The loops (and datasets) sit above the agents but name none:
+# they run any agent through the ``agent.Agent`` interface, and an experiment picks the agents (the car's table of
+# algorithms is experiments/car.py's) and hands them over; the figures take plain data and name no agent either.
+NOT_ON = {5: {4}, 6: {4}}
 LAYER_NAMES = {9: "the package (import tinyoraac)", 0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
                5: "loops and datasets", 6: "plots", 7: "experiments", 8: "commands"}
 # No circle is left (the dataset files' went when they moved into the data/ package).
@@ -127,11 +131,25 @@ def cycles(g: dict) -> list:
     return out
 
 
+def wrong_way(g: dict) -> list:
+    """The imports of graph ``g`` that run up a layer, or down to a layer that ``NOT_ON`` keeps out of reach."""
+    return [f"{a} (layer {layer_of(a)}) imports {b} (layer {layer_of(b)})" for a in g for b in g[a]
+            if layer_of(b) > layer_of(a) or layer_of(b) in NOT_ON.get(layer_of(a), ())]
+
+
 def test_every_module_has_a_layer_and_imports_run_down_only():
+    up = wrong_way(graph())
+    assert not up, "imports running back up, or from a loop or a figure to an agent:\n" + "\n".join(up)
+
+
+def test_a_loop_that_named_an_agent_would_be_refused():
+    """The loops name no agent (online.py once held the car's table of algorithms): the check would catch one."""
     g = graph()
-    up = [f"{a} (layer {layer_of(a)}) imports {b} (layer {layer_of(b)})" for a in g for b in g[a]
-          if layer_of(b) > layer_of(a)]
-    assert not up, "imports running back up:\n" + "\n".join(up)
+    assert not any(b in LAYERS[4] for a in g if a.startswith("tinyoraac.training.") for b in g[a])
+    g["tinyoraac.training.online"].add("tinyoraac.oraac")
+    g["tinyoraac.training.population"].add("tinyoraac.baselines.wcpg")
+    assert wrong_way(g) == ["tinyoraac.training.online (layer 5) imports tinyoraac.oraac (layer 4)",
+                            "tinyoraac.training.population (layer 5) imports tinyoraac.baselines.wcpg (layer 4)"]
 
 
 def test_no_import_circles_but_the_known_ones():
@@ -190,8 +208,9 @@ def test_every_module_is_imported_by_its_own_name_and_without_a_star():
 
 
 def test_the_learning_core_knows_nothing_of_populations_processes_or_commands():
-    """One switch in nn.py (``STACKED``, set by population.update) is all the learning code knows of populations;
-    malloc and BLAS settings are the entry points' (lib/process.py)."""
+    """One switch in nn.py (``STACKED``, set by population.update) is all the learning code knows of populations,
+    besides each agent's word whether its update serves a stack (its config's ``trains_alone``); malloc and BLAS
+    settings are the entry points' (lib/process.py)."""
     core = ["nn", "distortions", "critic", "vae", "actor", "oraac", "agent", "utils", "metrics",
             "baselines/wcpg", "baselines/bear", "training/loop"]
     banned = {"population", "Generators", "agent_mean", "mallopt", "ctypes", "process", "one_blas_thread",
