@@ -31,8 +31,9 @@ Choices the paper does not specify, and why (each is a field of ``OnlineConfig``
   (``tinyoraac.experiments.car.RECIPE``, explained in ``docs/car.md``).
 
 ``train(agent, agent_config, config, make_env) -> history`` is the whole experiment for one agent and one seed;
-all randomness comes from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The loop is a :class:`Run`
-advanced one environment step at a time, by ``train`` for one run and by ``population.train`` for several."""
+all randomness comes from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The
+loop is a :class:`Run` advanced one environment step at a time, by ``train`` for one run and by
+``population.train`` for several."""
 from __future__ import annotations
 
 import dataclasses
