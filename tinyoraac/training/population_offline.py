@@ -20,39 +20,8 @@ moments, log, evaluations, selected checkpoint and checkpoint files are bit for 
 """
 from __future__ import annotations
 
-import numpy as np
-
-from ..nn import tree_leaves
 from ..utils import DivergenceError, Progress, TrainingInterrupted, interrupt_between_steps
 from . import population
-
-
-class Snapshot:
-    """Copies of a population's arrays (parameters, targets, Adam moments), its step counts and its agents'
-    generators, taken before an update so that the update can be undone (``restore``)."""
-
-    def __init__(self, pop):
-        trees = {"params": pop.params, "targets": pop.targets, "m": {k: o.m for k, o in pop.opts.items()},
-                 "v": {k: o.v for k, o in pop.opts.items()}}
-        self.leaves = [x for _, x in tree_leaves(trees)]
-        self.copies = [np.empty_like(x) for x in self.leaves]
-
-    def take(self, pop, rngs: list) -> None:
-        for copy, x in zip(self.copies, self.leaves):
-            np.copyto(copy, x)
-        self.step, self.t = pop.step, {k: o.t for k, o in pop.opts.items()}
-        self.rngs = [g.bit_generator.state for g in rngs]
-
-    def restore(self, pop, states: list, rngs: list) -> None:
-        for copy, x in zip(self.copies, self.leaves):
-            np.copyto(x, copy)
-        pop.step = self.step
-        for st in states:
-            st.step = self.step
-        for k, o in pop.opts.items():
-            o.t = self.t[k]
-        for g, saved in zip(rngs, self.rngs):
-            g.bit_generator.state = saved
 
 
 def _one_by_one(runs: list, batches: list, outcome: dict) -> None:
@@ -73,7 +42,7 @@ def _lockstep(runs: list, until: int, ctrl_c, bar, outcome: dict) -> None:
     """Train ``runs`` (all at one step) as one population up to step ``until``, or to the first divergence."""
     states, rngs, agent = [r.state for r in runs], [r.rng for r in runs], runs[0].agent
     pop = population.stack(states)
-    snapshot = Snapshot(pop)
+    snapshot = population.Snapshot(pop)
     try:
         while pop.step < until:
             if ctrl_c.requested:  # Ctrl-C arrived during the last step: every seed saves at this step, then stop
