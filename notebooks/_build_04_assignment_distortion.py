@@ -49,7 +49,7 @@ from tinyoraac.experiments import car
 
 QUICK = os.environ.get("TINYORAAC_NB_QUICK") == "1"
 HW = Path("hw")                                            # your folder, next to this notebook
-BUDGET = car.CarConfig.QUICK if QUICK else {}              # {}: the car's default budget
+BUDGET = car.quick_budget() if QUICK else {}               # {}: the car's default budget
 STEPS = BUDGET.get("env_steps", car.CarConfig().env_steps)
 print("quick mode (numbers meaningless)" if QUICK else
       f"full budget: {STEPS} environment steps per car run (the car's default), seed 0, 4 runs in Section 6")

@@ -26,7 +26,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .experiments.car import (ALGOS, NAMES, RECIPE, CarConfig, Diverged, checkpoint_dir,  # noqa: E402
-                              format_table, jobs_of, run, save, scaled_warmup)
+                              format_table, jobs_of, quick_budget, run, save)
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .training.online import OnlineConfig  # noqa: E402
@@ -66,8 +66,7 @@ def setup(args: argparse.Namespace) -> CarConfig:
                           what="a field of OnlineConfig (algorithm, seeds, steps, warm-up and distortion have "
                                "options of their own)")
     if args.quick:   # QUICK's budget, then the options given; the warm-up scaled to the steps (unless given)
-        kw = {**CarConfig.QUICK, **kw}
-        kw.setdefault("warmup", scaled_warmup(kw["env_steps"], online.get("batch_size", RECIPE["batch_size"])))
+        kw = quick_budget(online.get("batch_size", RECIPE["batch_size"]), **kw)
     kw["algos"] = tuple(a.lower() for a in kw.get("algos", CarConfig.algos))
     with cli.usage():
         cfg = CarConfig(**kw, online=online, resume=args.resume)

@@ -147,6 +147,14 @@ class CarConfig:
         self.run_config(self.algos[0], self.seeds[0])  # OnlineConfig checks the online fields
 
 
+def quick_budget(batch_size: int = RECIPE["batch_size"], **given) -> dict:
+    """``--quick``'s CarConfig settings: ``CarConfig.QUICK``'s budget, then the settings ``given``; the warm-up
+    scaled to the steps (``scaled_warmup``) unless given. What the command and notebook 04 use."""
+    kw = {**CarConfig.QUICK, **given}
+    kw.setdefault("warmup", scaled_warmup(kw["env_steps"], batch_size))
+    return kw
+
+
 def scaled_warmup(env_steps: int, batch_size: int = RECIPE["batch_size"]) -> int:
     """The default's warm-up share of the steps (1,000 of 16,000) at a budget of ``env_steps`` (``--quick``), at
     least one batch (the buffer must hold one when updates start) and at most half the steps."""
