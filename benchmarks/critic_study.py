@@ -25,6 +25,7 @@ import numpy as np
 
 CRITIC_FIRST = ["--set", "critic_first=3000", "--set", "eval_start=3000", "--set", "lr_critic=0.003"]
 CRITIC_FIRST_6K = ["--set", "critic_first=6000", "--set", "eval_start=6000", "--set", "lr_critic=0.003"]
+CRITIC_FIRST_9K = ["--set", "critic_first=9000", "--set", "eval_start=9000", "--set", "lr_critic=0.003"]
 RECIPES = {   # name: the flags of python -m tinyoraac.offline (Table 1's recipe is the default, no flag)
     "table1": [],
     "lr3e-3-20k": ["--steps", "20000", "--set", "lr_critic=0.003"],
@@ -33,6 +34,7 @@ RECIPES = {   # name: the flags of python -m tinyoraac.offline (Table 1's recipe
     "cf3k-lam0.05": ["--steps", "9000", *CRITIC_FIRST, "--lam", "0.05"],
     "cf6k-lam0.1": ["--steps", "12000", *CRITIC_FIRST_6K, "--lam", "0.1"],
     "cf6k-lam0.05": ["--steps", "12000", *CRITIC_FIRST_6K, "--lam", "0.05"],
+    "cf9k-lam0.1": ["--steps", "15000", *CRITIC_FIRST_9K, "--lam", "0.1"],
 }
 DATASETS = ["halfcheetah-expert", "halfcheetah-medium", "hopper-medium"]
 
