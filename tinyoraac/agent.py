@@ -74,8 +74,7 @@ class AgentConfig:
         if not self.reward_scale > 0:   # 0 would leave the critic nothing to learn, a negative one flip the goal
             raise TinyOraacError(f"reward_scale must be positive, got {self.reward_scale}")
         at_least_one(self, "batch_size", "actor_hidden", "vae_hidden", "vae_latent")
-        if not (isinstance(self.eval_start, (int, np.integer)) and self.eval_start >= 0):
-            raise TinyOraacError(f"eval_start must be a whole number ≥ 0, got {self.eval_start!r}")
+        at_least_zero(self, "eval_start")
 
     def trains_alone(self) -> str | None:
         """Why agents of this config cannot be trained as one stack of networks (``training/population.py``), or
@@ -104,8 +103,7 @@ class PerturbationConfig(AgentConfig):
         if self.lam < 0:
             raise TinyOraacError(f"lam (λ) must be ≥ 0, got {self.lam}")
         at_least_one(self, "actor_every")
-        if not (isinstance(self.critic_first, (int, np.integer)) and self.critic_first >= 0):
-            raise TinyOraacError(f"critic_first must be a whole number ≥ 0, got {self.critic_first!r}")
+        at_least_zero(self, "critic_first")
 
 
 def at_least_one(config, *names: str) -> None:
@@ -119,6 +117,14 @@ def at_least_one(config, *names: str) -> None:
             what = "a list of layer widths, each a whole number of at least 1" if isinstance(value, (list, tuple)) \
                 else "a whole number of at least 1"
             raise TinyOraacError(f"{name} must be {what}, got {value!r}")
+
+
+def at_least_zero(config, *names: str) -> None:
+    """Raise :class:`TinyOraacError` unless each field ``names`` of ``config`` is a whole number ≥ 0 (a step count)."""
+    for name in names:
+        value = getattr(config, name)
+        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 0):
+            raise TinyOraacError(f"{name} must be a whole number ≥ 0, got {value!r}")
 
 
 @dataclass
