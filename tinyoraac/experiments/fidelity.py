@@ -60,8 +60,9 @@ class StartAt(gym.Wrapper):
         return self.env.unwrapped._get_obs(), info
 
 
-def load_agent(folder, which: str = "selected", dataset: dict | None = None):
-    """(config, agent, state) of a finished ``offline.run`` folder: its ``selected.npz`` or ``final.npz``."""
+def load_agent(folder, which: str = "selected"):
+    """(config, agent, state) of a finished ``offline.run`` folder: its ``selected.npz`` or ``final.npz``; an error
+    before anything is loaded when the run has no distributional critic or has not finished."""
     folder = Path(folder)
     cfg = saved_config(folder)
     agent = ALGORITHMS[cfg.algo].agent
@@ -70,8 +71,7 @@ def load_agent(folder, which: str = "selected", dataset: dict | None = None):
     if not (folder / f"{which}.npz").is_file():
         raise TinyOraacError(f"{folder / (which + '.npz')} is missing: the run has not finished")
     saved = nn.load(folder / f"{which}.npz")
-    S = saved["s_mean"].shape[0]
-    A = dataset["actions"].shape[1] if dataset is not None else saved["params"]["actor"][-1]["W"].shape[1]
+    S, A = saved["s_mean"].shape[0], saved["params"]["actor"][-1]["W"].shape[1]      # the actor's output is (A,)
     state = agent.init(cfg.agent_config(), S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"], saved["s_std"])
     state.params.update(saved["params"])
     return cfg, agent, state
@@ -177,9 +177,8 @@ def critic_fidelity(agent, state, ds: dict, dataset: str, states: int = 24, epis
 def check_run(folder, which: str = "selected", states: int = 24, episodes: int = 100, seed: int = 0,
               dataset: dict | None = None) -> dict:
     """``critic_fidelity`` of a finished run folder's ``which`` checkpoint, with the run's identity added."""
-    cfg = saved_config(folder)
+    cfg, agent, state = load_agent(folder, which)       # refused here, before a dataset is made or loaded
     ds = dataset if dataset is not None else data.load(cfg.dataset, size=cfg.data_size, seed=cfg.data_seed)
-    cfg, agent, state = load_agent(folder, which, ds)
     out = critic_fidelity(agent, state, ds, cfg.dataset, states=states, episodes=episodes, seed=seed)
     out.update(dataset=cfg.dataset, algo=cfg.algo, seed=cfg.seed, which=which, run=cfg.resolved())
     results = Path(folder) / "results.json"
