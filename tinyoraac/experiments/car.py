@@ -195,7 +195,7 @@ def final_agent(cfg: CarConfig, algo: str, seed: int):
     if not checkpoint.exists(folder):
         raise TinyOraacError(f"no checkpoint of {NAMES.get(algo, algo)} seed {seed} in {folder}: train it first "
                              f"(car.run with checkpoint_every > 0 and out={cfg.out!r})")
-    r = online.Run(*agent_of(rc), rc, car_env.make, S_MEAN, S_STD, progress=False, resume=True,
+    r = online.Run(*agent_of(rc), rc, car_env.make, S_MEAN, S_STD, resume=True,
                    checkpoint_dir=folder, prefix=drive_to_random_speed)
     return rc, r.agent, r.state
 

@@ -1,11 +1,14 @@
 """Checkpoints of a training run: everything needed to continue it exactly, in one atomically written file.
 
-A checkpoint holds the parameters, the target networks, every Adam moment and step count, the state
-normaliser and action bounds, the step, the random generator's exact state, the history so far and the
-best-so-far checkpoint selection. Resuming from it and training to the end gives **bit-for-bit** the same
-parameters as an uninterrupted run with the same seed (``tests/test_reliability.py`` kills a run with
-SIGKILL to check it). The file is ``.npz`` (arrays under their pytree paths) with one JSON string for the
-rest; it is written with ``utils.atomic_write``, so an interrupted write leaves the previous checkpoint.
+What a checkpoint holds is the run's to say: a run gives ``state_tree() -> (tree, meta)`` and takes it back with
+``restore(tree, meta)`` (``training.skeleton.Run``; the offline run's: the parameters, the target networks, every
+Adam moment and step count, the state normaliser and action bounds, the step, the random generator's exact state,
+the history so far and the best-so-far checkpoint selection; the online run's adds its replay buffer, environment
+and episode under way). This file writes and reads it, and has the helpers a run's tree is made of
+(``agent_tree``, ``restore_agent``, ``jsonable``, ``refuse_other_settings``). Resuming from it and training to the
+end gives **bit-for-bit** the same parameters as an uninterrupted run with the same seed (the reliability tests
+kill a run with SIGKILL to check it). The file is ``.npz`` (arrays under their pytree paths) with one JSON string
+for the rest; it is written with ``utils.atomic_write``, so an interrupted write leaves the previous checkpoint.
 """
 from __future__ import annotations
 
@@ -18,11 +21,11 @@ from .. import nn
 from ..utils import TinyOraacError, atomic_write
 
 FILE = "checkpoint.npz"
+VERSION = 1          # of the offline run's meta (``loop.Run.state_tree``)
 
 
 class CheckpointMismatch(TinyOraacError):
     """The checkpoint belongs to a run with other settings."""
-VERSION = 1
 
 
 def _plain(x):
@@ -54,19 +57,6 @@ def restore_agent(state, tree: dict, step: int) -> None:
     for k in ("s_mean", "s_std", "low", "high"):
         setattr(state, k, tree[k])
     state.step = int(step)
-
-
-def save(folder, state, rng: np.random.Generator, history: dict) -> Path:
-    """Write ``folder/checkpoint.npz`` for ``state`` (an oraac-like TrainState) and the run's ``history``."""
-    best = history.get("best")
-    tree = agent_tree(state)
-    if best is not None:
-        tree["best_params"] = best["params"]
-    meta = {"version": VERSION, "step": state.step, "rng": rng.bit_generator.state,
-            "config": jsonable(state.config.to_dict()), "log": history.get("log", []),
-            "evals": history.get("evals", []), "extras": jsonable(state.extras),
-            "best": None if best is None else {"step": best["step"], "metrics": best["metrics"]}}
-    return save_raw(folder, tree, meta)
 
 
 def save_raw(folder, tree, meta: dict) -> Path:
@@ -112,42 +102,14 @@ def exists(folder) -> bool:
     return folder is not None and (Path(folder) / FILE).exists()
 
 
-def load(folder, state, rng: np.random.Generator) -> dict:
-    """Restore ``folder/checkpoint.npz`` into a freshly initialised ``state`` and ``rng`` (in place).
-
-    Returns the saved history (``log``, ``evals``, ``best``). Refuses a checkpoint made with another config.
-    """
-    path = Path(folder) / FILE
-    tree, meta = load_raw(folder)
-    if meta.get("version") != VERSION:
-        raise TinyOraacError(f"{path} has checkpoint version {meta.get('version')}, expected {VERSION}")
-    now = jsonable(state.config.to_dict())
-    diff = sorted(k for k in set(now) | set(meta["config"]) if now.get(k) != meta["config"].get(k))
+def refuse_other_settings(path, now: dict, saved: dict) -> None:
+    """Raise :class:`CheckpointMismatch`, naming the fields that differ, unless the config a run has ``now`` is
+    the one its checkpoint at ``path`` was ``saved`` with (both as JSON reads them back: ``jsonable``)."""
+    diff = sorted(k for k in set(now) | set(saved) if now.get(k) != saved.get(k))
     if diff:
         raise CheckpointMismatch(f"{path} was made with other settings ({', '.join(diff)} differ: e.g. "
-                             f"{diff[0]}={meta['config'].get(diff[0])!r} there, {now.get(diff[0])!r} now); "
-                             f"resume with the same settings or start a new output folder")
-    restore_agent(state, tree, meta["step"])
-    state.extras.update(meta.get("extras") or {})
-    rng.bit_generator.state = meta["rng"]
-    best = meta["best"]
-    if best is not None:
-        best["params"] = tree["best_params"]
-    return {"log": meta["log"], "evals": meta["evals"], "best": best}
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# An online run (``training.online.Run``): also its replay buffer, environment and loop variables, which the run
-# itself turns into arrays and JSON (``Run.state_tree``) and back (``Run.restore``)
-# ---------------------------------------------------------------------------------------------------------------
-def save_online(folder, run, t: int) -> Path:
-    """Write ``run`` (an ``online.Run``) as it stands before environment step ``t``."""
-    return save_raw(folder, *run.state_tree(t))
-
-
-def load_online(folder, run) -> None:
-    """Restore ``save_online``'s file into a freshly made ``run`` (in place); it continues at ``run.t0``."""
-    run.restore(*load_raw(folder))
+                                 f"{diff[0]}={saved.get(diff[0])!r} there, {now.get(diff[0])!r} now); "
+                                 f"resume with the same settings or start a new output folder")
 
 
 def copy_into(dst, src) -> None:

@@ -32,20 +32,21 @@ Choices the paper does not specify, and why (each is a field of ``OnlineConfig``
 
 ``train(agent, agent_config, config, make_env) -> history`` is the whole experiment for one agent and one seed;
 all randomness comes from ``np.random.default_rng(config.seed)``, so the same seed gives the same numbers. The
-loop is a :class:`Run` advanced one environment step at a time, by ``train`` for one run and by
-``population.train`` for several."""
+loop is a :class:`Run` advanced one environment step at a time by the loops' one skeleton
+(``training.skeleton.drive``: Ctrl-C, divergence, progress, checkpoints), for one run by ``train`` and for several
+in lockstep by ``population.train``."""
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .. import distortions
-from ..nn import F32, check_finite
-from ..utils import (NONNEGATIVE, OPEN_UNIT, POSITIVE, UNIT, DivergenceError, Progress, TinyOraacError,
-                     TrainingInterrupted, check_fields, interrupt_between_steps)
-from . import checkpoint
+from ..nn import F32
+from ..utils import NONNEGATIVE, OPEN_UNIT, POSITIVE, UNIT, TinyOraacError, check_fields
+from . import checkpoint, skeleton
 from .replay import ReplayBuffer
 
 # What OnlineConfig refuses before a run starts: settings that count something (≥ 1), the domains of the others.
@@ -119,22 +120,23 @@ class OnlineConfig:
 LOOP_VARIABLES = ("ep_return", "ep_len", "ep_risky", "plen")
 
 
-class Run:
+class Run(skeleton.Run):
     """One online run of ``agent`` (an ``agent.Agent``, with its config ``agent_config``) under the loop settings
     ``config`` on ``make_env()``: its generator, environment, agent, replay buffer and history.
 
-    Environment step t is ``begin(t)`` (a checkpoint when one is due), ``interact(t)`` (act, store the transition;
-    it returns the number of updates due now), that many updates of ``agent`` on ``sample()`` recorded with
-    ``record``, and ``end(t)`` (progress, evaluation, the episode's end). ``train`` below does exactly that."""
+    Its position is the environment step t. Step t is ``begin()`` (act, store the transition; it returns the
+    number of updates due now), that many updates of ``agent`` on ``sample()`` recorded with ``record``, and
+    ``end()`` (evaluation, the episode's end); the skeleton (``training.skeleton.drive``) makes the steps, its
+    checkpoints before step t. The arguments are those of :func:`train`."""
 
     def __init__(self, agent, agent_config, config: OnlineConfig, make_env, s_mean=None, s_std=None, *,
-                 evaluate=None, progress: bool = True, desc: str | None = None, checkpoint_dir=None,
-                 checkpoint_every: int = 0, resume: bool = False, prefix=None):
+                 evaluate=None, name: str | None = None, checkpoint_dir=None, checkpoint_every: int = 0,
+                 resume: bool = False, prefix=None):
         if not isinstance(agent_config, agent.Config):
             raise TinyOraacError(f"{agent.name} takes a {agent.Config.__module__}.{agent.Config.__name__}, got a "
                                  f"{type(agent_config).__module__}.{type(agent_config).__name__}")
         self.config, self.evaluate, self.dir, self.every = config, evaluate, checkpoint_dir, checkpoint_every
-        self.agent = agent
+        self.agent, self.name, self.total = agent, name or config.algo.upper(), config.env_steps
         self.rng = rng = np.random.default_rng(config.seed)
         self.env = make_env()
         S, self.A = self.env.observation_space.shape[0], self.env.action_space.shape[0]
@@ -150,18 +152,17 @@ class Run:
                                             int(g.integers(0, config.prefix_steps + 1))))
         self.history = {"config": config.to_dict(), "state": self.state, "agent": self.agent, "log": [],
                         "episodes": [], "evals": []}
-        self.start = config.warmup if config.learning_starts is None else config.learning_starts
+        self.first_update = config.warmup if config.learning_starts is None else config.learning_starts
         self.obs, _ = self.env.reset(seed=int(rng.integers(2 ** 31)))
         self.held, self.plen = self._new_episode(0)
-        self.ep_return, self.ep_len, self.ep_risky, self.t0, self.done, self.metrics = 0.0, 0, 0, 0, False, {}
-        if resume and checkpoint.exists(checkpoint_dir):
-            checkpoint.load_online(checkpoint_dir, self)
-        self.bar = Progress(config.env_steps, desc or config.algo.upper(), enabled=progress)
-        self.bar.update(self.t0)
+        self.ep_return, self.ep_len, self.ep_risky, self.t, self.episode_over, self.metrics = 0.0, 0, 0, 0, False, {}
+        if resume:
+            self.resume()
+        self.start = self.t
 
-    def steps(self) -> range:
-        """The environment steps still to run (all of them, or those after the checkpoint resumed from)."""
-        return range(self.t0, self.config.env_steps)
+    @property
+    def position(self) -> int:
+        return self.t
 
     def _new_episode(self, t: int) -> tuple:
         """(held action, prefix length) of an episode starting at step t (length 0: no prefix)."""
@@ -171,28 +172,24 @@ class Run:
             return np.asarray(a, F32).reshape(self.A), int(k)
         return held, 0
 
-    def save(self, t: int) -> None:
-        if self.dir is not None:
-            checkpoint.save_online(self.dir, self, t)
-
-    def state_tree(self, t: int) -> tuple[dict, dict]:
+    def state_tree(self) -> tuple[dict, dict]:
         """``(tree, meta)`` of the run as it stands before environment step ``t``: the agent's arrays, the replay
         buffer, the observation and held action (arrays), and the settings, generator, environment, buffer
-        position, history and episode under way (JSON). What ``checkpoint.save_online`` writes."""
+        position, history and episode under way (JSON)."""
         buf = self.buf
         tree = {**checkpoint.agent_tree(self.state), "buffer": {k: getattr(buf, k) for k in buf.FIELDS},
                 "obs": self.obs, "held": self.held}
         meta = {"config": self.history["config"], "step": self.state.step, "rng": self.rng.bit_generator.state,
                 "env": self.env.get_state(), "buffer": [buf.n, buf.i],
                 "history": {k: self.history[k] for k in ("log", "episodes", "evals")},
-                "loop": {"t": t, **{k: getattr(self, k) for k in LOOP_VARIABLES}}}
+                "loop": {"t": self.t, **{k: getattr(self, k) for k in LOOP_VARIABLES}}}
         return tree, meta
 
     def restore(self, tree: dict, meta: dict) -> None:
-        """Put ``state_tree``'s ``(tree, meta)`` back into this freshly made run (in place); it continues at
-        ``t0``. Refuses (``checkpoint.CheckpointMismatch``) a run saved with other settings."""
-        if meta["config"] != checkpoint.jsonable(self.history["config"]):
-            raise checkpoint.CheckpointMismatch(f"{self.dir} holds an online run with other settings")
+        """Put ``state_tree``'s ``(tree, meta)`` back into this freshly made run (in place); it continues at step
+        ``t``. Refuses (``checkpoint.CheckpointMismatch``, naming the fields) a run saved with other settings."""
+        checkpoint.refuse_other_settings(Path(self.dir) / checkpoint.FILE,
+                                         checkpoint.jsonable(self.history["config"]), meta["config"])
         checkpoint.restore_agent(self.state, tree, meta["step"])
         for k in self.buf.FIELDS:
             getattr(self.buf, k)[...] = tree["buffer"][k]
@@ -200,19 +197,14 @@ class Run:
         self.rng.bit_generator.state = meta["rng"]
         self.env.set_state(meta["env"])
         self.history.update(meta["history"])
-        self.t0, self.obs, self.held = meta["loop"]["t"], tree["obs"], tree["held"]
+        self.t, self.obs, self.held = meta["loop"]["t"], tree["obs"], tree["held"]
         for k in LOOP_VARIABLES:
             setattr(self, k, meta["loop"][k])
 
-    def begin(self, t: int, stop: bool = False) -> None:
-        """Before environment step t: a checkpoint every ``checkpoint_every`` steps, or when ``stop`` (Ctrl-C)."""
-        if t > self.t0 and self.every and t % self.every == 0 or stop:
-            self.save(t)
-
-    def interact(self, t: int) -> int:
+    def begin(self) -> int:
         """Environment step t: an exploratory or the agent's action plus noise, the transition into the buffer.
         Returns the number of updates due now: ``updates_per_step`` once learning has started, else 0."""
-        cfg, state = self.config, self.state
+        cfg, state, t = self.config, self.state, self.t
         if cfg.warmup_mode == "prefix":
             agent = self.ep_len >= self.plen
             a = self.agent.act(state, self.obs) if agent else self.held
@@ -225,10 +217,10 @@ class Run:
         obs2, r, terminated, truncated, info = self.env.step(a)
         truncated = truncated or bool(cfg.explore_len and self.ep_len + 1 >= self.plen + cfg.explore_len)
         self.buf.add(self.obs, a, r, obs2, float(terminated), agent, terminated or truncated)
-        self.obs, self.done = obs2, terminated or truncated
+        self.obs, self.episode_over = obs2, terminated or truncated
         self.ep_return, self.ep_len = self.ep_return + r, self.ep_len + 1
         self.ep_risky += bool(info.get("risky", False))
-        if t < self.start:
+        if t < self.first_update:
             return 0
         state.opts["actor"].lr = 0.0 if state.step < cfg.actor_delay else cfg.lr_actor
         return cfg.updates_per_step
@@ -243,37 +235,26 @@ class Run:
         if self.state.step % self.config.log_every == 0:
             self.history["log"].append({"step": self.state.step, **metrics})
 
-    def diverged(self, error) -> DivergenceError:
-        """The error to raise when an update failed with ``error`` (naming the last good checkpoint)."""
-        where = self.dir if checkpoint.exists(self.dir) else "none saved"
-        return DivergenceError(f"training diverged: {error}. Last good checkpoint: {where}")
-
-    def end(self, t: int) -> None:
-        """After environment step t's updates: progress, the evaluation when due, and the episode's end."""
-        history = self.history
-        if t >= self.start:
-            self.bar.update(1, ret=history["episodes"][-1]["return"] if history["episodes"] else 0.0,
-                            **{k: v for k, v in self.metrics.items() if k.endswith("loss")})
-        else:
-            self.bar.update(1)
+    def end(self) -> None:
+        """After environment step t's updates: the evaluation when due, the episode's end; then step t + 1."""
+        history, t = self.history, self.t
         if self.evaluate is not None and self.config.eval_every and (t + 1) % self.config.eval_every == 0:
             history["evals"].append({"env_step": t + 1, **self.evaluate(lambda s: self.agent.act(self.state, s))})
-        if self.done:
+        if self.episode_over:
             history["episodes"].append({"env_step": t + 1, "return": self.ep_return, "length": self.ep_len,
                                         "risky": self.ep_risky})
             self.obs, _ = self.env.reset(seed=int(self.rng.integers(2 ** 31)))
             self.held, self.plen = self._new_episode(t + 1)
             self.ep_return, self.ep_len, self.ep_risky = 0.0, 0, 0
+        self.t = t + 1
 
-    def finish(self) -> dict:
-        """Check the parameters (NaN or inf: a ``DivergenceError``), save the last checkpoint; the history."""
-        try:
-            check_finite(self.state.params, f"{self.config.algo} parameters after {self.state.step} updates")
-        except FloatingPointError as e:
-            raise self.diverged(e) from None
-        if self.dir is not None and self.t0 < self.config.env_steps:
-            self.save(self.config.env_steps)
-        return self.history
+    def postfix(self) -> dict:
+        """The last episode's return and the losses, once updates have begun."""
+        if self.t <= self.first_update:
+            return {}
+        episodes = self.history["episodes"]
+        return {"ret": episodes[-1]["return"] if episodes else 0.0,
+                **{k: v for k, v in self.metrics.items() if k.endswith("loss")}}
 
 
 def train(agent, agent_config, config: OnlineConfig, make_env, s_mean=None, s_std=None, evaluate=None,
@@ -290,23 +271,11 @@ def train(agent, agent_config, config: OnlineConfig, make_env, s_mean=None, s_st
     loop) is saved every ``checkpoint_every`` environment steps, at the end and on Ctrl-C (between steps), and
     ``resume=True`` continues it to exactly the parameters of an uninterrupted run; the environment must have
     ``get_state`` / ``set_state`` (the car has). ``prefix(rng) -> (action (A,), steps)``: see the module docstring.
+    ``desc``: the progress line's name (default the algorithm's). A NaN or inf raises a ``DivergenceError``.
     """
-    run = Run(agent, agent_config, config, make_env, s_mean, s_std, evaluate=evaluate, progress=progress,
-              desc=desc, checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume,
-              prefix=prefix)
-    with interrupt_between_steps() as ctrl_c, run.bar:   # (a saturated actor's tanh: nn.tanh, no overflow warning)
-        for t in run.steps():
-            run.begin(t, ctrl_c.requested)
-            if ctrl_c.requested:        # Ctrl-C arrived during the last step (or this step's checkpoint): stop
-                raise TrainingInterrupted(t, checkpoint_dir)
-            for _ in range(run.interact(t)):
-                try:
-                    _, metrics = run.agent.update(run.state, run.sample(), run.rng)
-                except FloatingPointError as e:
-                    raise run.diverged(e) from None
-                run.record({k: float(v) for k, v in metrics.items()})
-            run.end(t)
-    return run.finish()
+    run = Run(agent, agent_config, config, make_env, s_mean, s_std, evaluate=evaluate, name=desc,
+              checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
+    return run.train(progress)
 
 
 def act_fn(history: dict):

@@ -9,11 +9,12 @@ Table 1's CPU default (B = 256, VAE 256-256) about 1.1× (docs/speed.md), since 
 B = 128 with the paper's 16-wide critic merge, 1.5×).
 
 Nothing else is shared. Every agent keeps its own random generator, data stream, replay buffer or dataset batches,
-evaluations, checkpoints and history (an ``online.Run`` or a ``loop.Run`` each; ``train`` below advances online
-runs in lockstep, ``population_offline.train`` offline ones), and agent p's batch and random draws are the ones it
-would use alone. Every stacked operation computes each agent's slice on that agent's numbers only, so agent p of
-a population ends with **the same parameters, bit for bit,** as when trained alone (``tests/test_population.py``,
-``tests/test_population_offline.py``). What makes the one-agent code of ``oraac.update`` and ``wcpg.update``
+evaluations, checkpoints and history (an ``online.Run`` or a ``loop.Run`` each, advanced by the loops' one
+skeleton, ``training.skeleton.drive``, whose updates at one step :class:`Lockstep` makes as one: ``train`` below
+for online runs, ``population_offline.train`` for offline ones), and agent p's batch and random draws are the ones
+it would use alone. Every stacked operation computes each agent's slice on that agent's numbers only, so agent p
+of a population ends with **the same parameters, bit for bit,** as when trained alone
+(``tests/components/test_population.py``, ``tests/components/test_population_offline.py``). What makes the one-agent code of ``oraac.update`` and ``wcpg.update``
 serve a stack, all of it here or named here:
 * the batch arrays are stacked, (P, B, ...); the agents' code reads B from its config or from the rows of an
   array (``s.shape[-2]``) and builds new axes counted from the end (``[..., None]``, ``axis=-1``, ``out[..., :L]``),
@@ -46,8 +47,8 @@ import numpy as np
 from .. import distortions, nn
 from ..lib.chunked_adam import ChunkedAdam
 from ..nn import Adam, tree_copy, tree_leaves, tree_map
-from ..utils import DivergenceError, TinyOraacError, TrainingInterrupted, interrupt_between_steps
-from . import online
+from ..utils import TinyOraacError
+from . import online, skeleton
 
 MAY_DIFFER = ("seed", "distortion")   # what the agents of a population may differ in
 
@@ -211,22 +212,58 @@ class Snapshot:
             g.bit_generator.state = saved
 
 
+class Lockstep:
+    """Runs at one step (``skeleton.Run`` s of one agent) updating as one population: the updater that
+    ``skeleton.drive`` takes as ``together``. Before each update the population's arrays and generators are copied
+    (``Snapshot``); when the shared update meets a NaN or inf it is undone and redone run by run, alone
+    (``skeleton.update_alone``): a run whose update fails stops there, exactly as alone, and the others, one
+    update further, go on as a new population. ``close`` gives every run its own arrays again (``detach``)."""
+
+    def __init__(self, runs: list):
+        self.runs = list(runs)
+        self._stack()
+
+    def _stack(self) -> None:
+        self.states, self.rngs = [run.state for run in self.runs], [run.rng for run in self.runs]
+        self.pop = stack(self.states)
+        self.snapshot = Snapshot(self.pop)
+
+    def update(self, failed: dict) -> list:
+        """One update of every run, each on its own batch; returns the runs still training."""
+        batches = [run.sample() for run in self.runs]
+        self.snapshot.take(self.pop, self.rngs)
+        try:
+            metrics = update(self.runs[0].agent, self.pop, self.states, batches, self.rngs)
+            for run in self.runs:
+                run.check()
+        except FloatingPointError:
+            self.snapshot.restore(self.pop, self.states, self.rngs)
+            detach(self.states)
+            for run, batch in zip(self.runs, batches):
+                skeleton.update_alone(run, batch, failed)
+            self.runs = [run for run in self.runs if id(run) not in failed]
+            if self.runs:
+                self._stack()                        # the others go on together
+            return self.runs
+        for run, m in zip(self.runs, metrics):
+            run.record(m)
+        return self.runs
+
+    def close(self) -> None:
+        detach(self.states)
+
+
 def train(agent, agent_configs: list, configs: list, make_env, s_mean=None, s_std=None, evaluate=None,
           progress: bool = True, descs: list | None = None, checkpoint_dirs: list | None = None,
           checkpoint_every: int = 0, resume: bool = False, prefix=None) -> list:
     """``online.train`` of ``agent`` for each pair of ``agent_configs`` and ``configs`` (one agent on several seeds
     or distortions, e.g. RAAC beside D4PG), in lockstep with one update for all; returns for each its history,
     exactly the one ``online.train(agent, agent_configs[p], configs[p], ...)`` returns alone, or the
-    ``DivergenceError`` that stopped it.
+    ``DivergenceError`` that stopped it (the others train on: :class:`Lockstep`).
 
     Per-run arguments are lists (``agent_configs``, ``configs``, ``descs``, ``checkpoint_dirs``: one per run); the
-    others are shared. Only the
-    first run shows progress. Ctrl-C stops every run at the same step with a checkpoint, so ``resume=True``
-    continues them together. **Divergence**, as in ``population_offline``: a run alone stops with a
-    ``DivergenceError`` when an update meets a NaN or inf; here the others go on. Before each update the
-    population's arrays and generators are copied (``Snapshot``); when the shared update fails, it is undone and
-    redone run by run, alone; a run whose update fails stops there, exactly as alone (its folder keeps its last
-    good checkpoint), and the others, one update further, go on as a new population."""
+    others are shared. The progress line is the first run's. Ctrl-C stops every run at the same step with a
+    checkpoint, so ``resume=True`` continues them together (runs saved at different steps catch up first)."""
     P = len(configs)
     if P == 0:
         raise TinyOraacError("give at least one config")
@@ -234,66 +271,7 @@ def train(agent, agent_configs: list, configs: list, make_env, s_mean=None, s_st
         raise TinyOraacError(f"give one agent config per run: {len(agent_configs)} for {P} runs")
     _same_but(configs, "runs", MAY_DIFFER + ("algo",))
     descs, dirs = descs or [None] * P, checkpoint_dirs or [None] * P
-    runs = [online.Run(agent, a, c, make_env, s_mean, s_std, evaluate=evaluate, progress=progress and p == 0,
-                       desc=descs[p], checkpoint_dir=dirs[p], checkpoint_every=checkpoint_every, resume=resume,
-                       prefix=prefix)
+    runs = [online.Run(agent, a, c, make_env, s_mean, s_std, evaluate=evaluate, name=descs[p],
+                       checkpoint_dir=dirs[p], checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
             for p, (a, c) in enumerate(zip(agent_configs, configs))]
-    if len({run.t0 for run in runs}) > 1:
-        raise TinyOraacError("the runs of a population were saved at different steps; resume them one by one")
-    failed: dict = {}                                # id(run) -> the DivergenceError that stopped it
-    active = list(runs)
-    pop = stack([run.state for run in active])
-    snapshot = Snapshot(pop)
-    with interrupt_between_steps() as ctrl_c, runs[0].bar:
-        for t in runs[0].steps():
-            stop = ctrl_c.requested                 # read once: every run saves and stops at the same step
-            for run in active:
-                run.begin(t, stop)
-            if stop:
-                raise TrainingInterrupted(t, dirs[0])
-            due = {run.interact(t) for run in active}
-            if len(due) > 1:
-                raise TinyOraacError("the runs of a population fell out of step (their update schedules differ)")
-            for _ in range(due.pop()):
-                states, rngs = [run.state for run in active], [run.rng for run in active]
-                batches = [run.sample() for run in active]
-                snapshot.take(pop, rngs)
-                try:
-                    metrics = update(agent, pop, states, batches, rngs)
-                except FloatingPointError:
-                    snapshot.restore(pop, states, rngs)
-                    detach(states)
-                    metrics = _one_by_one(active, batches, failed)
-                    active = [run for run in active if id(run) not in failed]
-                    if not active:
-                        break
-                    pop = stack([run.state for run in active])     # the others go on together
-                    snapshot = Snapshot(pop)
-                for run, m in zip(active, metrics):
-                    run.record(m)
-            for run in active:
-                run.end(t)
-            if id(runs[0]) in failed:               # the run whose bar shows has stopped: the bar goes on
-                runs[0].bar.update(1)
-            if not active:
-                break
-    for run in active:
-        try:
-            run.finish()
-        except DivergenceError as e:                # non-finite parameters at the end, as alone
-            failed[id(run)] = e
-    return [failed.get(id(run)) or run.history for run in runs]
-
-
-def _one_by_one(runs: list, batches: list, failed: dict) -> list[dict]:
-    """The update each of ``runs`` (restored, detached) makes alone on its batch: the metrics of those that
-    succeed, in order; a run whose update fails gets its ``DivergenceError`` in ``failed``, as it would alone."""
-    metrics = []
-    for run, batch in zip(runs, batches):
-        try:
-            _, m = run.agent.update(run.state, batch, run.rng)
-        except FloatingPointError as e:
-            failed[id(run)] = run.diverged(e)
-            continue
-        metrics.append({k: float(v) for k, v in m.items()})
-    return metrics
+    return skeleton.drive(runs, progress=progress, together=Lockstep)
