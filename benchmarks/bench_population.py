@@ -42,9 +42,10 @@ def agents(row: str, seeds: int, batch: int, merge: int = 0):
     """(agent, [config per seed]) of a Table 1 row at the CPU preset, batch size ``batch`` and critic merge width
     ``merge`` (0: d wide)."""
     settings = {"batch_size": batch, "critic_merge": merge or None}
-    cfgs = [offline.OfflineConfig(dataset="halfcheetah-medium", seed=s, **table.ROWS[row],
-                                  agent=settings) for s in range(seeds)]
-    return offline.ALGORITHMS[cfgs[0].algo].agent, [c.agent_config() for c in cfgs]
+    row_settings = table.ROWS[row].get("settings", {})
+    cfgs = [offline.OfflineConfig(dataset="halfcheetah-medium", seed=s, algo=table.ROWS[row]["algo"],
+                                  settings={**row_settings, **settings}) for s in range(seeds)]
+    return offline.ALGORITHMS[cfgs[0].algo].agent, [c.agent for c in cfgs]
 
 
 def timed(fns, iters: int, blocks: int) -> list:
@@ -95,14 +96,15 @@ def sweep_cpu(dataset: str, seeds: int, steps: int, folder: Path) -> str:
     data.load(dataset)   # made (once) before the clock starts
     out = []
     for name, together in (("alone", False), ("populations", True)):
-        jobs = table.make_jobs([dataset], list(ROWS), seeds, folder / name, steps=steps)
+        jobs = table.make_jobs([dataset], list(ROWS), seeds, folder / name, settings={"steps": steps})
         t0, w0 = time.process_time(), time.time()
         table.sweep(jobs, workers=1, log=lambda *_: None, population=together)
         out.append((name, time.process_time() - t0, time.time() - w0))
     (_, a, _), (_, b, _) = out
     lines = [f"  {name:<12} {cpu:8.0f} CPU s {wall:8.0f} s wall" for name, cpu, wall in out]
-    same = table.collect(table.make_jobs([dataset], list(ROWS), seeds, folder / "alone", steps=steps)) == \
-        table.collect(table.make_jobs([dataset], list(ROWS), seeds, folder / "populations", steps=steps))
+    same = table.collect(table.make_jobs([dataset], list(ROWS), seeds, folder / "alone", settings={"steps": steps})) == \
+        table.collect(table.make_jobs([dataset], list(ROWS), seeds, folder / "populations",
+                                     settings={"steps": steps}))
     return "\n".join(lines + [f"  ratio {a / b:.2f}; the same table both ways: {same}"])
 
 

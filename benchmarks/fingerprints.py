@@ -75,6 +75,18 @@ F = np.float32
 S, A, T = 3, 2, 500
 
 
+def variant(Config, algo: str, **kw):
+    """``Config`` in the variant ``algo`` at the class's plain defaults (``Config.ALGOS``), on old code and new."""
+    return Config(**{**Config.ALGOS.get(algo, {}), **kw})
+
+
+def offline_config(algo: str, steps: int, eval_every: int, agent: dict, **kw):
+    """An ``offline.OfflineConfig`` on old code (steps, eval_every, agent as fields) and new (agent settings)."""
+    if "settings" in offline.OfflineConfig.__dataclass_fields__:
+        return offline.OfflineConfig(algo=algo, settings={"steps": steps, "eval_every": eval_every, **agent}, **kw)
+    return offline.OfflineConfig(algo=algo, steps=steps, eval_every=eval_every, agent=agent, **kw)
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # Hashing
 # ---------------------------------------------------------------------------------------------------------------
@@ -150,13 +162,13 @@ def case_oraac_updates(out):
     for algo, extra in (("oraac", {}), ("oraac", dict(distortion="cpw:0.71")), ("oraac", dict(distortion="wang:-0.75")),
                         ("oraac", dict(distortion="power:-2", actor_every=2)), ("o-d4pg", {}), ("raac", {}),
                         ("vae", {}), ("oraac", dict(critic_merge=16, n_quantiles=8, n_target_quantiles=16))):
-        cfg = oraac.Config.preset("cpu", algo, **TINY, **extra)
+        cfg = variant(oraac.Config, algo, **TINY, **extra)
         key = f"oraac.update {algo} {sorted(extra.items())}"
         out[key] = sha(updates(oraac, cfg))
     if "n_action_samples" in oraac.Config.__dataclass_fields__:   # BCQ's best of n (in the target and in act)
-        cfg = oraac.Config.preset("cpu", "oraac", **TINY, n_action_samples=3)
+        cfg = variant(oraac.Config, "oraac", **TINY, n_action_samples=3)
         out["oraac.update oraac n_action_samples 3"] = sha(updates(oraac, cfg))
-    cfg = oraac.Config.preset("cpu", "raac", **TINY)
+    cfg = variant(oraac.Config, "raac", **TINY)
     out["oraac.update raac n-step g"] = sha(updates(oraac, cfg, nstep=True))
     st = oraac.init(cfg, S, A, -1.0, 1.0, np.random.default_rng(3))
     tau = np.random.default_rng(4).uniform(size=(5, 9)).astype(F)
@@ -171,7 +183,7 @@ def case_oraac_train(out):
         a = act(probe)
         return {"cvar_0.1": float(-np.abs(a - 0.3).sum()), "mean": float(a.mean())}
     cfg = oraac.Config(steps=40, eval_every=10, log_every=5, **TINY)
-    full = oraac.train(cfg, ds, evaluate=evaluate, progress=False)
+    full = loop.train(oraac.AGENT, cfg, ds, evaluate=evaluate, progress=False)
     keep = lambda h: {"agent": agent(h["state"]), "log": h["log"], "evals": h["evals"], "best_step": h["best"]["step"],
                       "best": {p: x for p, x in nn.tree_leaves(h["best"]["params"])}}
     out["oraac.train"] = sha(keep(full))
@@ -184,18 +196,18 @@ def case_oraac_train(out):
                 raise RuntimeError("killed")
             return evaluate(act)
         try:
-            oraac.train(cfg, ds, evaluate=crash, progress=False, checkpoint_dir=d, checkpoint_every=10)
+            loop.train(oraac.AGENT, cfg, ds, evaluate=crash, progress=False, checkpoint_dir=d, checkpoint_every=10)
         except RuntimeError:
             pass
-        resumed = oraac.train(cfg, ds, evaluate=evaluate, progress=False, checkpoint_dir=d, checkpoint_every=10,
-                              resume=True)
+        resumed = loop.train(oraac.AGENT, cfg, ds, evaluate=evaluate, progress=False, checkpoint_dir=d,
+                             checkpoint_every=10, resume=True)
     out["oraac.train resumed == uninterrupted"] = str(sha(keep(resumed)) == out["oraac.train"])
     out["oraac.train resumed"] = sha(keep(resumed))
 
 
 def case_baselines(out):
-    w = wcpg.Config.preset("cpu", "wcpg", **TINY)
-    ow = wcpg.Config.preset("cpu", "o-wcpg", **TINY, actor_every=2)
+    w = variant(wcpg.Config, "wcpg", **TINY)
+    ow = variant(wcpg.Config, "o-wcpg", **TINY, actor_every=2)
     out["wcpg.update wcpg"] = sha(updates(wcpg, w))
     out["wcpg.update wcpg n-step g"] = sha(updates(wcpg, w, nstep=True))
     out["wcpg.update o-wcpg"] = sha(updates(wcpg, ow))
@@ -210,12 +222,11 @@ def case_baselines(out):
     out["bear.update eval_samples gaussian mean"] = sha(updates(bear, bs))
     ds = dataset()
     scores = lambda act: {"cvar_0.1": float(act(ds["observations"][:8]).sum()), "mean": 0.0}
-    owcpg = _module("tinyoraac.owcpg")
-    for name, train, cfg in (("owcpg.train", getattr(wcpg, "train", None) or owcpg.train,
-                              wcpg.Config.preset("cpu", "o-wcpg", **TINY, steps=20, eval_every=5, log_every=5)),
-                             ("bear.train", bear.train, bs.__class__(**{**bs.to_dict(), "steps": 20, "eval_every": 5,
-                                                                         "log_every": 5}))):
-        h = train(cfg, ds, evaluate=scores, progress=False)
+    for name, module, cfg in (("owcpg.train", wcpg, variant(wcpg.Config, "o-wcpg", **TINY, steps=20, eval_every=5,
+                                                             log_every=5)),
+                              ("bear.train", bear, bs.__class__(**{**bs.to_dict(), "steps": 20, "eval_every": 5,
+                                                                   "log_every": 5}))):
+        h = loop.train(module.AGENT, cfg, ds, evaluate=scores, progress=False)
         out[name] = sha({"agent": agent(h["state"]), "log": h["log"], "evals": h["evals"], "best": h["best"]["step"]})
 
 
@@ -286,15 +297,15 @@ def case_offline(out):
     for algo in ("oraac", "o-wcpg", "bear"):
         agent_kw = dict(small) if algo != "bear" else {"critic_hidden": [16], "actor_hidden": [16],
                                                         "vae_hidden": [16], "batch_size": 32, "warmstart_steps": 5}
-        cfg = offline.OfflineConfig(dataset="hopper-medium", algo=algo, steps=20, eval_every=10, eval_episodes=2,
-                                    final_episodes=3, agent=agent_kw)
+        cfg = offline_config(algo, 20, 10, agent_kw, dataset="hopper-medium", eval_episodes=2, final_episodes=3)
         with tempfile.TemporaryDirectory() as d:
             res = offline.run(cfg, d, dataset=ds, checkpoint_every=10)
             saved = nn.load(Path(d) / "selected.npz")
             states[algo] = saved
-        res.pop("runtime_s")
+        for key in ("runtime_s", "config"):   # the clock, and the settings as recorded (their layout changes)
+            res.pop(key)
         out[f"offline.run {algo}"] = sha({"res": res, "selected": {p: x for p, x in nn.tree_leaves(saved)}})
-    cfg = wcpg.Config.preset("cpu", "o-wcpg", critic_width=16, actor_hidden=(16,), vae_hidden=(16,), batch_size=32)
+    cfg = variant(wcpg.Config, "o-wcpg", critic_width=16, actor_hidden=(16,), vae_hidden=(16,), batch_size=32)
     st = wcpg.init(cfg, 11, 3, -1.0, 1.0, np.random.default_rng(0), states["o-wcpg"]["s_mean"],
                    states["o-wcpg"]["s_std"])
     st.params = states["o-wcpg"]["params"]

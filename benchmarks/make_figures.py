@@ -59,7 +59,7 @@ def discover(sweep: Path) -> tuple[list, list]:
             if seeds:
                 main += table.make_jobs([ds_dir.name], [row], seeds, sweep)
             if lams:
-                default = offline.OfflineConfig(dataset=ds_dir.name, **table.ROWS[row]).default_lam
+                default = default_lam(ds_dir.name)
                 lam_seeds = sorted({int(p.name[4:]) for p in row_dir.glob("lam*/seed*")} | set(seeds))
                 lam += table.make_jobs([ds_dir.name], [row], lam_seeds, sweep,
                                        lambdas=tuple(sorted(set(lams) | {default})))
@@ -79,7 +79,7 @@ def rerun_histogram(folder: Path, stored: dict) -> dict | None:
     ds = data.load(cfg.dataset, size=cfg.data_size, seed=cfg.data_seed, verbose=False)
     agent, saved = ALGORITHMS[cfg.algo].agent, nn.load(folder / "selected.npz")
     S, A = np.asarray(ds["observations"]).shape[1], np.asarray(ds["actions"]).shape[1]
-    state = agent.init(cfg.agent_config(), S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"],
+    state = agent.init(cfg.agent, S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"],
                        saved["s_std"])
     state.params = saved["params"]
     _, rollouts = offline.evaluate_policy(cfg.dataset, lambda s: agent.act(state, s), cfg.final_episodes,

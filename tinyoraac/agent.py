@@ -27,54 +27,66 @@ from typing import Callable
 import numpy as np
 
 from . import distortions
+from .lib import fields
 from .lib.chunked_adam import ChunkedAdam as Adam   # nn.Adam's numbers, faster
+from .lib.fields import setting
 from .nn import F32, adam_step, tree_copy
 from .utils import TinyOraacError
 
 
 @dataclass
 class AgentConfig:
-    """The fields every agent's Config has. Defaults are CPU-sized; ``Config.preset(name, algo)`` gives the others."""
-    seed: int = 0                                  # seed of the one random generator of a run
-    gamma: float = 0.99                            # discount factor γ
-    mu: float = 0.005                              # soft-update rate μ of the target networks
-    lr_actor: float = 1e-4                         # Adam learning rate of the actor
-    lr_critic: float = 1e-3                        # Adam learning rate of the critic
-    lr_vae: float = 1e-3                           # Adam learning rate of the VAE
-    batch_size: int = 256                          # B, transitions per update
-    actor_hidden: tuple = (64, 64)                 # hidden layers of the actor
-    vae_hidden: tuple = (256, 256)                 # hidden layers of the VAE's encoder and decoder (paper: 750, 750)
-    vae_latent: int | None = None                  # latent dimension of the VAE (None: 2·|A|, as in BCQ)
-    steps: int = 20_000                            # gradient steps of ``train``
-    eval_every: int = 2_500                        # evaluate every this many steps (0: never)
-    eval_start: int = 0                            # evaluate (and so select checkpoints) only after this step
-    log_every: int = 250                           # record training metrics every this many steps
-    normalize_states: bool = True                  # standardise states with the dataset's mean and std
-    reward_scale: float = 1.0                      # rewards are multiplied by this inside the critic
+    """The fields every agent's Config has, each with its help line and domain (``lib/fields.py``: one checker and
+    the command lines read them). The defaults are the plain ones; ``Config.preset(name, algo)`` gives the recipes:
+    ``"cpu"``, Table 1's (``PRESETS`` below, with the sizes of the agent's own ``PRESETS``), and ``"paper"``."""
+    seed: int = setting(0, "seed of the one random generator of a run", at_least=0)
+    gamma: float = setting(0.99, "discount factor γ", within=(0, 1))
+    mu: float = setting(0.005, "soft-update rate μ of the target networks", within=(0, 1), open_low=True)
+    lr_actor: float = setting(1e-4, "Adam learning rate of the actor", above=0)
+    lr_critic: float = setting(1e-3, "Adam learning rate of the critic", above=0)
+    lr_vae: float = setting(1e-3, "Adam learning rate of the VAE", above=0)
+    batch_size: int = setting(256, "B, transitions per update", at_least=1)
+    actor_hidden: tuple = setting((64, 64), "hidden layers of the actor", at_least=1)
+    vae_hidden: tuple = setting((256, 256), "hidden layers of the VAE's encoder and decoder (paper: 750, 750)",
+                                at_least=1)
+    vae_latent: int | None = setting(None, "latent dimension of the VAE (None: 2·|A|, as in BCQ)", at_least=1)
+    steps: int = setting(20_000, "gradient steps of a run", at_least=0)
+    eval_every: int = setting(2_500, "evaluate every this many steps (0: never)", at_least=0)
+    eval_start: int = setting(0, "evaluate (and so select checkpoints) only after this step", at_least=0)
+    log_every: int = setting(250, "record training metrics every this many steps", at_least=1)
+    normalize_states: bool = setting(True, "standardise states with the dataset's mean and std")
+    reward_scale: float = setting(1.0, "rewards are multiplied by this inside the critic", above=0)
 
-    PRESETS = {"cpu": {}}                          # size presets by name: overrides of the defaults
+    # The presets every agent's own PRESETS extend (``preset`` merges them, this class's first):
+    PRESETS = {
+        # Table 1's CPU recipe (docs/results.md, "The CPU budget"): 6,000 updates of a γ = 0.9 critic whose
+        # targets follow fast (μ = 0.05), at the agent's default sizes, evaluated 20 times (every steps / 20)
+        "cpu": dict(gamma=0.9, mu=0.05, steps=6_000, eval_every=300),
+        # the paper's Appendix "Hyperparameters" (the agents add their network sizes)
+        "paper": dict(gamma=0.99, mu=0.005, steps=200_000),
+    }
     ALGOS = {}                                     # variants of the agent by name: overrides (the first: default)
 
     @classmethod
+    def presets(cls) -> list:
+        """The preset names of this config: those of its own ``PRESETS`` and of the classes it extends."""
+        return list(dict.fromkeys(n for k in reversed(cls.__mro__) for n in vars(k).get("PRESETS", {})))
+
+    @classmethod
     def preset(cls, name: str = "cpu", algo: str | None = None, **overrides):
-        """A config from a size preset, a variant of the agent and explicit overrides."""
-        if name not in cls.PRESETS:
-            raise TinyOraacError(f"unknown preset {name!r}; choose one of {sorted(cls.PRESETS)}")
+        """A config from a preset (the ``PRESETS`` of this class and of those it extends, merged base first), a
+        variant of the agent (``ALGOS``) and explicit overrides, in that order."""
+        if name not in cls.presets():
+            raise TinyOraacError(f"unknown preset {name!r}; choose one of {sorted(cls.presets())}")
         algo = next(iter(cls.ALGOS), None) if algo is None else algo
         if algo is not None and algo not in cls.ALGOS:
             raise TinyOraacError(f"unknown algorithm {algo!r}; choose one of {sorted(cls.ALGOS)}")
-        return cls(**{**cls.PRESETS[name], **cls.ALGOS.get(algo, {}), **overrides})
+        merged = {k: v for klass in reversed(cls.__mro__) for k, v in vars(klass).get("PRESETS", {}).get(name,
+                                                                                                       {}).items()}
+        return cls(**{**merged, **cls.ALGOS.get(algo, {}), **overrides})
 
     def __post_init__(self):
-        for name in ("lr_actor", "lr_critic", "lr_vae"):
-            if not getattr(self, name) > 0:
-                raise TinyOraacError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0 <= self.gamma <= 1 or not 0 < self.mu <= 1:
-            raise TinyOraacError(f"need 0 ≤ gamma ≤ 1 and 0 < mu ≤ 1, got gamma={self.gamma}, mu={self.mu}")
-        if not self.reward_scale > 0:   # 0 would leave the critic nothing to learn, a negative one flip the goal
-            raise TinyOraacError(f"reward_scale must be positive, got {self.reward_scale}")
-        at_least_one(self, "batch_size", "actor_hidden", "vae_hidden", "vae_latent")
-        at_least_zero(self, "eval_start")
+        fields.check(self)   # every field's domain (its ``setting``), before any work
 
     def trains_alone(self) -> str | None:
         """Why agents of this config cannot be trained as one stack of networks (``training/population.py``), or
@@ -93,38 +105,10 @@ class AgentConfig:
 class PerturbationConfig(AgentConfig):
     """AgentConfig plus the actor of ``tinyoraac.actor``: π = b + λξ(s, b), b ~ VAE(s), or without the VAE RAAC's
     plain actor (O-RAAC and its ablations, WCPG and O-WCPG)."""
-    use_vae: bool = True                           # False: no imitation learner, the plain actor (RAAC, WCPG)
-    lam: float = 0.25                              # λ, the perturbation scale of π = b + λξ (eq. 8)
-    actor_every: int = 1                           # the actor (and its target) steps on every this-many-th update
-    critic_first: int = 0                          # the first this many updates step the critic (and VAE) only
-
-    def __post_init__(self):
-        super().__post_init__()
-        if self.lam < 0:
-            raise TinyOraacError(f"lam (λ) must be ≥ 0, got {self.lam}")
-        at_least_one(self, "actor_every")
-        at_least_zero(self, "critic_first")
-
-
-def at_least_one(config, *names: str) -> None:
-    """Raise :class:`TinyOraacError` unless each field ``names`` of ``config`` is a whole number of at least 1, a list
-    of them (hidden layers; empty: none), or None (where None means "the default", as ``vae_latent``'s 2·|A|)."""
-    for name in names:
-        value = getattr(config, name)
-        sizes = list(value) if isinstance(value, (list, tuple)) else [] if value is None else [value]
-        if not all(isinstance(n, (int, float, np.number)) and not isinstance(n, bool) and n >= 1
-                   and float(n).is_integer() for n in sizes):          # inf and NaN are not whole numbers
-            what = "a list of layer widths, each a whole number of at least 1" if isinstance(value, (list, tuple)) \
-                else "a whole number of at least 1"
-            raise TinyOraacError(f"{name} must be {what}, got {value!r}")
-
-
-def at_least_zero(config, *names: str) -> None:
-    """Raise :class:`TinyOraacError` unless each field ``names`` of ``config`` is a whole number ≥ 0 (a step count)."""
-    for name in names:
-        value = getattr(config, name)
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 0):
-            raise TinyOraacError(f"{name} must be a whole number ≥ 0, got {value!r}")
+    use_vae: bool = setting(True, "False: no imitation learner, the plain actor (RAAC, WCPG)")
+    lam: float = setting(0.25, "λ, the perturbation scale of π = b + λξ (eq. 8)", at_least=0)
+    actor_every: int = setting(1, "the actor (and its target) steps on every this-many-th update", at_least=1)
+    critic_first: int = setting(0, "the first this many updates step the critic (and VAE) only", at_least=0)
 
 
 @dataclass

@@ -16,8 +16,8 @@ The family, by configuration (Section 3.4 and 4):
   * RAAC    = no VAE, the actor is a plain deterministic policy, λ = 1 (``use_vae=False``);
   * VAE     = the imitation policy alone (``imitation_only=True``): only step 1 runs.
 
-The agent is ``AGENT`` (``tinyoraac.agent``): ``train(config, dataset)`` is the offline loop of
-``tinyoraac.training.loop`` with it, Algorithm 1 over a fixed dataset.
+The agent is ``AGENT`` (``tinyoraac.agent``); ``training.loop.train(AGENT, config, dataset)`` is Algorithm 1
+over a fixed dataset.
 """
 from __future__ import annotations
 
@@ -27,34 +27,43 @@ import numpy as np
 
 from . import distortions
 from .actor import act as actor_act, init_actor, policy
-from .agent import Agent, PerturbationConfig, TrainState, actor_turn, at_least_one, new_state, observe, step
+from .agent import Agent, PerturbationConfig, TrainState, actor_turn, new_state, observe, step
 from .critic import critic, critic_loss, init_critic
+from .lib.fields import setting
 from .nn import F32, mean, polyak
-from .training import loop
-from .utils import TinyOraacError, as_generator, uniform
+from .utils import as_generator, uniform
 from .vae import PRIOR_CLIP, behaviour, decode, init_vae, latent_dim, sample, vae_loss
 
 
 @dataclass
 class Config(PerturbationConfig):
-    """O-RAAC's hyperparameters (``tinyoraac.agent`` has the shared ones). ``Config.preset("paper")``: the paper's."""
-    distortion: object = "cvar:0.1"                # risk distortion D: spec string or callable β(u)
-    imitation_only: bool = False                   # True: train the VAE only and act with it ("VAE")
-    n_quantiles: int = 32                          # N, quantile levels τ of the critic loss
-    n_target_quantiles: int = 32                   # N', target quantile levels τ'
-    n_actor_quantiles: int = 8                     # K, distorted levels of the actor loss (eq. 6)
-    n_action_samples: int = 1                      # 1: one b ~ VAE(s) (the paper); n > 1: BCQ's best of n (``choose``)
-    kappa: float = 1.0                             # κ of the quantile Huber loss (eq. 3)
-    critic_width: int = 64                         # d, embedding width of ψ_s, ψ_a, m_sa, ψ_τ
-    critic_f_hidden: int = 32                      # hidden units of the critic's head f
-    critic_merge: int | None = None                # n, width of m_sa, ψ_τ and their product (paper: 16; None: d)
+    """O-RAAC's hyperparameters (``tinyoraac.agent`` has the shared ones: γ, μ, learning rates, B, steps, λ, ...).
 
-    PRESETS = {  # overrides by name; "paper" is the paper's Appendix "Hyperparameters"
-        "cpu": {},
-        "paper": dict(critic_width=256, critic_merge=16, actor_hidden=(400, 300, 300), vae_hidden=(750, 750),
-                      batch_size=256, gamma=0.99, mu=0.005, steps=200_000),
+    ``Config.preset("cpu")`` is Table 1's CPU recipe: γ = 0.9, μ = 0.05 and 6,000 steps (``AgentConfig.PRESETS``)
+    at the sizes below; ``Config.preset("paper")`` the paper's Appendix; ``Config.preset("car")`` RAAC's and D4PG's
+    on the car (Section 4.1, docs/car.md). ``print(Config.preset("cpu"))`` shows every value."""
+    distortion: object = setting("cvar:0.1", "risk distortion D: spec string or callable β(u)")
+    imitation_only: bool = setting(False, "True: train the VAE only and act with it (\"VAE\")")
+    n_quantiles: int = setting(32, "N, quantile levels τ of the critic loss", at_least=1)
+    n_target_quantiles: int = setting(32, "N', target quantile levels τ'", at_least=1)
+    n_actor_quantiles: int = setting(8, "K, distorted levels of the actor loss (eq. 6)", at_least=1)
+    n_action_samples: int = setting(1, "1: one b ~ VAE(s) (the paper); n > 1: BCQ's best of n (choose)", at_least=1)
+    kappa: float = setting(1.0, "κ of the quantile Huber loss (eq. 3)", above=0)
+    critic_width: int = setting(64, "d, embedding width of ψ_s, ψ_a, m_sa, ψ_τ", at_least=1)
+    critic_f_hidden: int = setting(32, "hidden units of the critic's head f", at_least=1)
+    critic_merge: int | None = setting(None, "n, width of m_sa, ψ_τ and their product (paper: 16; None: d)",
+                                       at_least=1)
+
+    PRESETS = {  # by name, merged onto AgentConfig.PRESETS of the same name (γ, μ, steps)
+        "cpu": {},   # Table 1's CPU recipe: the budget of AgentConfig.PRESETS["cpu"] at the sizes above
+        "paper": dict(critic_width=256, critic_merge=16, actor_hidden=(400, 300, 300), vae_hidden=(750, 750)),
         "authors-hopper": dict(critic_width=128, critic_merge=16, actor_hidden=(400, 300, 300),
                                vae_hidden=(750, 750), batch_size=128),
+        # the car (Section 4.1; experiments/car.py trains with it, docs/car.md "The training recipe" says why):
+        # rewards scaled by 0.01, κ = 0.01 in scaled units (one reward unit), 16 quantile levels, B = 64, the
+        # paper's actor rate, fast targets, raw states (the experiment scales them itself)
+        "car": dict(gamma=0.99, mu=0.05, reward_scale=0.01, kappa=0.01, n_quantiles=16, n_target_quantiles=16,
+                    batch_size=64, lr_actor=1e-4, lr_critic=1e-3, normalize_states=False),
     }
     ALGOS = {  # the family of Section 4.2
         "oraac": {}, "o-d4pg": dict(distortion="neutral"),
@@ -63,10 +72,6 @@ class Config(PerturbationConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if not self.kappa > 0:
-            raise TinyOraacError(f"kappa must be positive, got {self.kappa}")
-        at_least_one(self, "n_quantiles", "n_target_quantiles", "n_actor_quantiles", "critic_width",
-                     "critic_f_hidden", "critic_merge", "n_action_samples")
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
 
     def trains_alone(self) -> str | None:
@@ -204,12 +209,6 @@ def quantiles(state: TrainState, s, a, tau) -> np.ndarray:
     """The learned Z(s, a; τ) on raw states: s (B, S), a (B, A), tau (B, N) -> (B, N), in reward units."""
     s = (np.asarray(s, F32) - state.s_mean) / state.s_std
     return critic(state.params["critic"], s, np.asarray(a, F32), np.asarray(tau, F32)) / state.config.reward_scale
-
-
-def train(config: Config, dataset: dict, **kwargs) -> dict:
-    """Train O-RAAC (or the variant ``config`` names) on ``dataset``: ``training.loop.train(AGENT, ...)``, whose
-    keyword arguments it takes (``evaluate``, ``progress``, checkpoints, bounds); returns the history."""
-    return loop.train(AGENT, config, dataset, **kwargs)
 
 
 AGENT = Agent("O-RAAC", Config, init, update, act, quantiles)

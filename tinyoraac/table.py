@@ -7,7 +7,9 @@
     python -m tinyoraac.table --executor dask --address tcp://HOST:8786 --out /shared/table   # on a Dask cluster
 
 The sweep is ``tinyoraac/experiments/table.py`` (``from tinyoraac.experiments import table``); this is
-its command line, whose options are the fields of ``SweepConfig`` (``lib/cli.py`` makes them). It sets the
+its command line, whose options are the fields of ``SweepConfig``, of its template run (``OfflineConfig``: preset,
+episodes, data) and the agent's budget (``--steps``, ``--eval-every``; any other agent field by ``--set``), made by
+``lib/cli.py`` from the fields' help lines and domains. It sets the
 process-wide settings first (one BLAS thread per run). Running the same command again continues the sweep:
 finished runs are skipped, stopped ones resume from their checkpoints (``--resume`` insists that there is a sweep
 in ``--out`` to continue). With ``--executor dask`` the runs go to the workers of a Dask scheduler
@@ -28,24 +30,28 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .experiments import cluster  # noqa: E402  (imports Dask only when --executor dask asks for it)
-from .experiments.algorithms import BUDGETS, config_classes  # noqa: E402
-from .experiments.table import ROWS, SweepConfig, collect, current, is_done, markdown, run, write_figures  # noqa: E402
+from . import oraac  # noqa: E402
+from .experiments.algorithms import config_classes  # noqa: E402
+from .experiments.offline import OfflineConfig  # noqa: E402
+from .experiments.table import (BUDGET_SETTINGS, ROWS, SweepConfig, collect, current, is_done, markdown,  # noqa: E402
+                                run, write_figures)
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .utils import atomic_write, write_json  # noqa: E402
 
 PROG = "python -m tinyoraac.table"
-OPTIONS = [f.name for f in dataclasses.fields(SweepConfig) if f.name not in ("agent", "out")]
+OPTIONS = [f.name for f in dataclasses.fields(SweepConfig) if f.name not in ("settings", "run", "out")]
+RUN = ["preset", "eval_episodes", "final_episodes", "data_size", "data_seed"]   # the template run's options
 
 
 def parser() -> argparse.ArgumentParser:
     p = cli.Parser(prog=PROG, description=__doc__.splitlines()[0])
     cli.add_fields(p, SweepConfig, OPTIONS, flags={"distortions": "--distortion"},
-                   help={"rows": f"rows of the table: any of {list(ROWS)}",
-                         "preset": f"network sizes and budget: one of {sorted(BUDGETS)}"},
-                   positive=("steps", "eval_every", "eval_episodes", "final_episodes", "data_size", "workers",
-                             "checkpoint_every"),
-                   nonnegative=("seeds", "data_seed", "lambdas"))
+                   help={"rows": f"rows of the table: any of {list(ROWS)}"}, positive=("checkpoint_every",))
+    cli.add_fields(p, OfflineConfig, RUN)
+    cli.add_fields(p, oraac.Config, list(BUDGET_SETTINGS), positive=BUDGET_SETTINGS,
+                   help={"steps": "gradient steps per run (default: the preset's, 6,000 for cpu)",
+                         "eval_every": "steps between evaluations (default: steps / 20)"})
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="agent",
                    help="an agent setting for every run, converted by its type, e.g. --set batch_size=64 "
                         "--set actor_hidden=[32,32] (repeatable; the runs go to their own folders)")
@@ -76,9 +82,10 @@ def setup(argv=None) -> tuple:
         raise cli.UsageError("--address and --scheduler-file are for --executor dask")
     out = Path(a.out).resolve() if a.executor == "dask" else Path(a.out)  # Dask workers write there: not relative
     with cli.usage():
-        agent = cli.settings(a.agent, config_classes(),
-                             what="a field of oraac.Config (or of the row's algorithm)")
-        cfg = SweepConfig(**cli.given(a, SweepConfig, OPTIONS), agent=agent, out=str(out))
+        settings = {**cli.given(a, oraac.Config, list(BUDGET_SETTINGS)),
+                    **cli.settings(a.agent, config_classes(), what="a field of oraac.Config (or of the row's algorithm)")}
+        cfg = SweepConfig(**cli.given(a, SweepConfig, OPTIONS), settings=settings,
+                          run=OfflineConfig(**cli.given(a, OfflineConfig, RUN)), out=str(out))
         jobs = cfg.jobs()
         if a.resume and not any((f / "results.json").exists() or checkpoint.exists(f) for _, _, f in jobs):
             raise cli.nothing_to_resume(out, "run of this sweep")
@@ -120,9 +127,9 @@ def _main(argv=None) -> int:
     text = markdown(table)
     print(text)
     command = " ".join([PROG, *(argv if argv is not None else sys.argv[1:])])
-    replaced = _report_of_another_selection(out / "table.json", dataclasses.asdict(cfg))
+    replaced = _report_of_another_selection(out / "table.json", sweep_dict(cfg))
     atomic_write(out / "table.md", lambda tmp: Path(tmp).write_text(text))
-    write_json(out / "table.json", {"command": command, "config": dataclasses.asdict(cfg),
+    write_json(out / "table.json", {"command": command, "config": sweep_dict(cfg),
                                     "datasets": {k: {"algorithms": v} for k, v in table.items()}})
     figures = write_figures(today, out) if not a.no_figures else []
     print(f"wrote {out}/table.md, {out}/table.json" + "".join(f", {p.name}" for p in figures))
@@ -135,37 +142,49 @@ def _main(argv=None) -> int:
 
 
 HOW = ("workers", "checkpoint_every", "population", "out")   # how a sweep runs, not which runs it reports
-FLAGS = ("preset", "steps", "eval_every", "eval_episodes", "final_episodes", "data_size", "data_seed")  # not in folders
 
 
-def made_with(folder: Path, cfg) -> dict | None:
-    """The options (of ``FLAGS``) other than ``cfg``'s with which the finished run in ``folder`` was made, fewest
-    first: ``{}`` for today's run, None when no options make it one (a default changed since, or a redesign)."""
+def sweep_dict(cfg: SweepConfig) -> dict:
+    """What table.json records of a sweep: its fields, the template run's options (``RUN``)."""
+    own = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name != "run"}
+    return {**own, "run": {k: getattr(cfg.run, k) for k in RUN}}
+
+
+def made_with(folder: Path, cfg: OfflineConfig) -> dict | None:
+    """The options (the template run's ``RUN`` and the budget's steps and eval_every) other than ``cfg``'s with
+    which the finished run in ``folder`` was made, fewest first: ``{}`` for today's run, None when no options
+    make it one (a default changed since, or a redesign)."""
     try:
         saved = json.loads((folder / "results.json").read_text())["config"]
-        changes = {k: saved[k] for k in FLAGS if saved[k] != cfg.resolved()[k]}
-        for k in list(changes):        # eval_every follows steps, steps may be the preset's: drop what follows
-            rest = {key: v for key, v in changes.items() if key != k}
-            if json.loads(json.dumps(dataclasses.replace(cfg, **rest).resolved())) == saved:
-                changes = rest
-        return changes if is_done(folder, dataclasses.replace(cfg, **changes)) else None
+        mine = json.loads(json.dumps(cfg.to_dict()))
+        changes = {k: saved[k] for k in RUN if saved[k] != mine[k]}
+        budget = {k: saved["agent"][k] for k in BUDGET_SETTINGS
+                  if cfg.agent is not None and saved["agent"][k] != mine["agent"][k]}
+        remake = lambda b: dataclasses.replace(cfg, **changes, settings={**cfg.settings, **b})
+        if "eval_every" in budget and "steps" in budget and is_done(folder, remake({"steps": budget["steps"]})):
+            del budget["eval_every"]            # eval_every follows steps
+        return {**changes, **budget} if is_done(folder, remake(budget)) else None
     except (OSError, ValueError, KeyError, TypeError, cli.TinyOraacError):
         return None
 
 
 def _report_command(cfg: SweepConfig, a, changes: dict) -> str:
     """The ``--report-only`` command of the sweep ``cfg`` with the options ``changes`` in place of its own."""
-    parts, default = ["--report-only"] + (["--no-figures"] if a.no_figures else []), SweepConfig()
-    for f in dataclasses.fields(SweepConfig):
-        value = changes.get(f.name, getattr(cfg, f.name))
-        if f.name in HOW[:3] or value == getattr(default, f.name) or value is None:
+    parts, default, default_run = ["--report-only"] + (["--no-figures"] if a.no_figures else []), SweepConfig(), \
+        OfflineConfig()
+    options = [(f.name, getattr(cfg, f.name), getattr(default, f.name)) for f in dataclasses.fields(SweepConfig)
+               if f.name in OPTIONS and f.name not in HOW]
+    options += [(k, getattr(cfg.run, k), getattr(default_run, k)) for k in RUN]
+    options += [(k, cfg.settings.get(k), None) for k in BUDGET_SETTINGS if k in cfg.settings or k in changes]
+    for name, value, default_value in options:
+        value = changes.get(name, value)
+        if value == default_value or value is None:
             continue
-        if f.name == "agent":
-            parts += [f"--set {k}={v if isinstance(v, str) else json.dumps(v, separators=(',', ':'))}"
-                      for k, v in sorted(value.items())]
-        else:
-            parts.append("--distortion" if f.name == "distortions" else "--" + f.name.replace("_", "-"))
-            parts += map(str, value) if isinstance(value, (tuple, list)) else [str(value)]
+        parts.append("--distortion" if name == "distortions" else "--" + name.replace("_", "-"))
+        parts += map(str, value) if isinstance(value, (tuple, list)) else [str(value)]
+    parts += [f"--set {k}={v if isinstance(v, str) else json.dumps(v, separators=(',', ':'))}"
+              for k, v in sorted(cfg.settings.items()) if k not in BUDGET_SETTINGS]
+    parts += ["--out", cfg.out] if cfg.out != default.out else []
     return " ".join([PROG] + [shlex.quote(p) if not p.startswith("--set ") else "--set " + shlex.quote(p[6:])
                               for p in parts])
 

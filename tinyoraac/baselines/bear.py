@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import autograd.numpy as anp
 import numpy as np
 
-from ..agent import Agent, AgentConfig, TrainState, at_least_one, new_state, observe, step
+from ..agent import Agent, AgentConfig, TrainState, new_state, observe, step
+from ..lib.fields import setting
 from ..nn import F32, init_mlp, mean, mlp, polyak, tanh
-from ..training import loop
 from ..utils import TinyOraacError, as_generator
 from ..vae import PRIOR_CLIP, init_vae, latent_dim, vae_loss
 
@@ -48,28 +48,38 @@ class Config(AgentConfig):
     sizes. The shared ones against the authors': μ 0.005 as theirs, all three Adam rates 1e-3 (PyTorch's default),
     B 256 (theirs 100; 256 as the other rows of the table), actor and critics 64-64 (theirs 400-300), VAE 256-256
     (theirs, as BCQ's, 750-750), latent 2·|A| (as BCQ and the authors)."""
-    lr_actor: float = 1e-3                 # Adam rate of the Gaussian actor (authors: PyTorch's default)
-    n_critics: int = 2                     # K, Q-functions of the ensemble (authors' public code: 2)
-    lam_clip: float = 0.75                 # λ_clip of the soft-clipped target (Alg. 1; 0.75 in the authors' code)
-    n_target_actions: int = 10             # p, actions a'_i ~ π'(s') in the target, max over them (authors: 10)
-    n_mmd: int = 5                         # n, actor and VAE samples per state in the MMD (authors' readme: 5)
-    kernel: str = "laplacian"              # MMD kernel: "laplacian" exp(−‖x−y‖₁/2σ) or "gaussian" exp(−‖x−y‖²/2σ)
-    mmd_sigma: float | None = None         # σ of the kernel (None: 10 laplacian, 20 gaussian, authors' readme)
-    epsilon: float = 0.05                  # ε, threshold of the MMD constraint (authors' code: 0.05)
-    log_alpha_init: float = 0.0            # initial log α (authors: one N(0, 1) draw)
-    log_alpha_min: float = -5.0            # log α is clamped to [min, max] after each dual step (authors' code)
-    log_alpha_max: float = 10.0            # (the authors' ``lagrange_thresh``, 10)
-    lr_alpha: float = 1e-2                 # Adam rate of the dual step on log α (authors 1e-3 over 1M steps; see doc)
-    q_reduce: str = "min"                  # ensemble reduction in the actor loss: "min" (authors' version 0) or "mean"
-    warmstart_steps: int = 1000            # first steps: the actor minimises α·MMD only (authors: 20,000 of 1M)
-    eval_samples: int = 0                  # act: 0 = tanh of the Gaussian mean; n = best of n samples by Q (BEAR's)
-    log_std_min: float = -5.0              # the actor's log σ is clamped to [min, max] (ours, for stability)
-    log_std_max: float = 2.0
-    critic_hidden: tuple = (64, 64)        # hidden layers of each Q_j (authors: 400, 300)
+    lr_actor: float = setting(1e-3, "Adam rate of the Gaussian actor (authors: PyTorch's default)", above=0)
+    n_critics: int = setting(2, "K, Q-functions of the ensemble (authors' public code: 2)", at_least=1)
+    lam_clip: float = setting(0.75, "λ_clip of the soft-clipped target (Alg. 1; 0.75 in the authors' code)",
+                              within=(0, 1))
+    n_target_actions: int = setting(10, "p, actions a'_i ~ π'(s') in the target, max over them (authors: 10)",
+                                    at_least=1)
+    n_mmd: int = setting(5, "n, actor and VAE samples per state in the MMD (authors' readme: 5)", at_least=1)
+    kernel: str = setting("laplacian", "MMD kernel: \"laplacian\" exp(−‖x−y‖₁/2σ) or \"gaussian\" exp(−‖x−y‖²/2σ)",
+                          choices=tuple(sorted(SIGMA)))
+    mmd_sigma: float | None = setting(None, "σ of the kernel (None: 10 laplacian, 20 gaussian, authors' readme)",
+                                      above=0)
+    epsilon: float = setting(0.05, "ε, threshold of the MMD constraint (authors' code: 0.05)", above=0)
+    log_alpha_init: float = setting(0.0, "initial log α (authors: one N(0, 1) draw)")
+    log_alpha_min: float = setting(-5.0, "log α is clamped to [min, max] after each dual step (authors' code)")
+    log_alpha_max: float = setting(10.0, "(the authors' lagrange_thresh, 10)")
+    lr_alpha: float = setting(1e-2, "Adam rate of the dual step on log α (authors 1e-3 over 1M steps; see doc)",
+                              above=0)
+    q_reduce: str = setting("min", "ensemble reduction in the actor loss: \"min\" (authors' version 0) or \"mean\"",
+                            choices=("min", "mean"))
+    warmstart_steps: int = setting(1000, "first steps: the actor minimises α·MMD only (authors: 20,000 of 1M)",
+                                   at_least=0)
+    eval_samples: int = setting(0, "act: 0 = tanh of the Gaussian mean; n = best of n samples by Q (BEAR's)",
+                                at_least=0)
+    log_std_min: float = setting(-5.0, "the actor's log σ is clamped to [min, max] (ours, for stability)")
+    log_std_max: float = setting(2.0, "the upper clamp of the actor's log σ")
+    critic_hidden: tuple = setting((64, 64), "hidden layers of each Q_j (authors: 400, 300)", at_least=1)
 
-    PRESETS = {"cpu": {}, "paper": dict(critic_hidden=(400, 300), actor_hidden=(400, 300), vae_hidden=(750, 750),
-                                        batch_size=100, steps=200_000, warmstart_steps=20_000,
-                                        lr_alpha=1e-3)}
+    PRESETS = {  # by name, merged onto AgentConfig.PRESETS of the same name (γ, μ, steps)
+        "cpu": {},
+        "paper": dict(critic_hidden=(400, 300), actor_hidden=(400, 300), vae_hidden=(750, 750), batch_size=100,
+                      warmstart_steps=20_000, lr_alpha=1e-3),
+    }
 
     def trains_alone(self) -> str:
         """Why BEAR cannot be stacked (``agent.AgentConfig.trains_alone``)."""
@@ -78,17 +88,8 @@ class Config(AgentConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        for name, allowed in (("kernel", sorted(SIGMA)), ("q_reduce", ["min", "mean"])):
-            if getattr(self, name) not in allowed:
-                raise TinyOraacError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.mmd_sigma is None:
             self.mmd_sigma = SIGMA[self.kernel]
-        for name in ("lr_alpha", "mmd_sigma", "epsilon"):
-            if not getattr(self, name) > 0:
-                raise TinyOraacError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0 <= self.lam_clip <= 1:
-            raise TinyOraacError(f"need 0 ≤ lam_clip ≤ 1, got {self.lam_clip}")
-        at_least_one(self, "n_critics", "n_target_actions", "n_mmd", "critic_hidden")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -248,11 +249,6 @@ def act(state: TrainState, s, rng: np.random.Generator | None = None) -> np.ndar
         q = ensemble_min(q_values(p["critic"], np.repeat(s, k, axis=0), cand.reshape(N * k, A))).reshape(N, k)
         a = cand[np.arange(N), np.argmax(q, axis=1)]                                                 # (n, A)
     return a[0] if single else a
-
-
-def train(config: Config, dataset: dict, **kwargs) -> dict:
-    """Train BEAR on ``dataset``: ``training.loop.train(AGENT, ...)``, whose keyword arguments it takes."""
-    return loop.train(AGENT, config, dataset, **kwargs)
 
 
 AGENT = Agent("BEAR", Config, init, update, act)

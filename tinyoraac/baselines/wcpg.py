@@ -27,10 +27,10 @@ import autograd.numpy as anp
 import numpy as np
 
 from ..actor import act as actor_act, init_actor, policy
-from ..agent import Agent, PerturbationConfig, TrainState, actor_turn, at_least_one, new_state, observe, step
+from ..agent import Agent, PerturbationConfig, TrainState, actor_turn, new_state, observe, step
+from ..lib.fields import setting
 from ..lib.normal import normal_pdf, normal_ppf
 from ..nn import F32, init_mlp, mean, mlp, polyak
-from ..training import loop
 from ..utils import TinyOraacError, as_generator
 from ..vae import init_vae, latent_dim, sample, vae_loss
 
@@ -39,19 +39,19 @@ VAR_FLOOR = 1e-6  # σ² is clipped below at this value (scaled reward units) be
 
 @dataclass
 class Config(PerturbationConfig):
-    """WCPG's hyperparameters (``tinyoraac.agent`` has the shared ones): the Gaussian critic and its CVaR level."""
-    alpha: float = 0.1                             # α of the Gaussian CVaR the actor maximises
-    critic_width: int = 64                         # hidden width of the two moment critics Q and M
+    """WCPG's hyperparameters (``tinyoraac.agent`` has the shared ones): the Gaussian critic and its CVaR level.
+    Presets as O-RAAC's (``oraac.Config``): ``"cpu"`` Table 1's, ``"paper"``, ``"car"``."""
+    alpha: float = setting(0.1, "α of the Gaussian CVaR the actor maximises", within=(0, 1), open_low=True)
+    critic_width: int = setting(64, "hidden width of the two moment critics Q and M", at_least=1)
 
-    PRESETS = {"cpu": {}, "paper": dict(critic_width=256, actor_hidden=(400, 300, 300), vae_hidden=(750, 750),
-                                        batch_size=256, gamma=0.99, mu=0.005, steps=200_000)}
+    PRESETS = {  # by name, merged onto AgentConfig.PRESETS of the same name (γ, μ, steps)
+        "cpu": {},
+        "paper": dict(critic_width=256, actor_hidden=(400, 300, 300), vae_hidden=(750, 750)),
+        # the car, as RAAC's (oraac.Config.PRESETS["car"]): scaled rewards, B = 64, fast targets, raw states
+        "car": dict(gamma=0.99, mu=0.05, reward_scale=0.01, batch_size=64, lr_actor=1e-4, lr_critic=1e-3,
+                    normalize_states=False),
+    }
     ALGOS = {"o-wcpg": {}, "wcpg": dict(use_vae=False, lam=1.0)}
-
-    def __post_init__(self):
-        super().__post_init__()
-        if not 0.0 < self.alpha <= 1.0:
-            raise TinyOraacError(f"alpha must be in (0, 1], got {self.alpha}")
-        at_least_one(self, "critic_width")
 
     def trains_alone(self) -> None:
         """WCPG's update serves a stack of agents (``agent.AgentConfig.trains_alone``)."""
@@ -168,11 +168,6 @@ def quantiles(state: TrainState, s, a, tau) -> np.ndarray:
     mu, sd = gaussian(state, s, a)
     z = normal_ppf(np.clip(np.asarray(tau, np.float64), 1e-9, 1 - 1e-9))  # (B, N)
     return (mu[:, None] + sd[:, None] * z).astype(F32)                     # (B, 1) + (B, 1)·(B, N)
-
-
-def train(config: Config, dataset: dict, **kwargs) -> dict:
-    """Train WCPG, or O-WCPG with ``use_vae``, on ``dataset``: ``training.loop.train(AGENT, ...)``."""
-    return loop.train(AGENT, config, dataset, **{"name": "O-WCPG" if config.use_vae else "WCPG", **kwargs})
 
 
 AGENT = Agent("WCPG", Config, init, update, act, quantiles)

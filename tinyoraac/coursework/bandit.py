@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from .. import distortions, oraac
+from ..training import loop
 
 SAFE_BELOW, RISKY_ABOVE = -0.5, 0.5     # the agent "chose" safe if its mean action is below −0.5, risky above 0.5
 TAIL_WEIGHT_NEEDED = 2.0 / 11.0         # P_u(β(u) < 0.1) above which the safe action is the better one
@@ -72,8 +73,8 @@ def run(distortion, seed: int = 0, **overrides) -> dict:
     Returns ``{"action": mean action over 16 states, "choice": "safe" | "risky" | "undecided", "seconds"}``.
     """
     t0 = time.time()
-    cfg = oraac.Config.preset("cpu", "oraac", distortion=distortion, seed=seed, **{**CONFIG, **overrides})
-    state = oraac.train(cfg, risky_bandit(seed=seed), progress=False)["state"]
+    cfg = oraac.Config(distortion=distortion, seed=seed, **{**CONFIG, **overrides})   # γ 0.99: a one-step bandit
+    state = loop.train(oraac.AGENT, cfg, risky_bandit(seed=seed), progress=False)["state"]
     s = np.random.default_rng(seed + 1).normal(size=(16, 2)).astype("f4")    # (16, 2): any states will do
     a = float(np.mean(oraac.act(state, s)))
     choice = "safe" if a < SAFE_BELOW else "risky" if a > RISKY_ABOVE else "undecided"

@@ -38,6 +38,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..lib.fields import setting
 from ..training import checkpoint
 from .policies import LinearPolicy, MLPPolicy, forward, init_params, load_policy
 from ..utils import Progress, TinyOraacError, TrainingInterrupted, as_generator, interrupt_between_steps
@@ -50,24 +51,25 @@ HORIZONS = {"hopper": 500, "walker2d": 500, "halfcheetah": 200}
 
 @dataclass
 class ARSConfig:
-    env: str = "hopper"            # hopper | walker2d | halfcheetah
-    seed: int = 0                  # seeds directions and every episode's reset
-    iterations: int = 300          # ARS iterations (each runs 2 N episodes)
-    n_directions: int = 8          # N: directions per iteration
-    top: int = 4                   # b: best directions kept for the update
-    step_size: float = 0.02        # α
-    noise: float = 0.025           # ν: exploration noise on the weights
-    shift: float = 1.0             # subtracted from every training reward (alive bonus)
-    flip_limit: float = 0.0        # end a training episode when |obs[1]| exceeds this (0 = never)
-    eval_every: int = 10           # evaluate (and snapshot) every this many iterations
-    eval_episodes: int = 5         # episodes per evaluation
-    workers: int = 2               # rollout processes
-    hidden: int = 0                # 0: linear policy; H > 0: one hidden layer of H tanh units
-    speed_cap: float = 0.0         # > 0: forward velocity above this earns nothing in training (a gait's speed)
-    action_noise: float = 0.0      # std of Gaussian noise on training and selection actions (0 = none)
-    speed_lo: float = 0.0          # speed_hi > 0: the policy takes a target speed v* ∈ [speed_lo, speed_hi] as an
-    speed_hi: float = 0.0          #   extra input and is rewarded for tracking it (a speed knob; see rollout)
-    speed_switch: float = 0.01     # per-step probability that a training episode redraws its v*
+    env: str = setting("hopper", "hopper | walker2d | halfcheetah")
+    seed: int = setting(0, "seeds directions and every episode's reset")
+    iterations: int = setting(300, "ARS iterations (each runs 2 N episodes)")
+    n_directions: int = setting(8, "N: directions per iteration")
+    top: int = setting(4, "b: best directions kept for the update")
+    step_size: float = setting(0.02, "α")
+    noise: float = setting(0.025, "ν: exploration noise on the weights")
+    shift: float = setting(1.0, "subtracted from every training reward (alive bonus)")
+    flip_limit: float = setting(0.0, "end a training episode when |obs[1]| exceeds this (0 = never)")
+    eval_every: int = setting(10, "evaluate (and snapshot) every this many iterations")
+    eval_episodes: int = setting(5, "episodes per evaluation")
+    workers: int = setting(2, "rollout processes")
+    hidden: int = setting(0, "0: linear policy; H > 0: one hidden layer of H tanh units")
+    speed_cap: float = setting(0.0, "> 0: forward velocity above this earns nothing in training (a gait's speed)")
+    action_noise: float = setting(0.0, "std of Gaussian noise on training and selection actions (0 = none)")
+    speed_lo: float = setting(0.0, "the lowest target speed v* of a speed-knob policy (with --speed-hi > 0)")
+    speed_hi: float = setting(0.0, "> 0: the policy takes a target speed v* in [speed_lo, speed_hi] as an extra "
+                                   "input and is rewarded for tracking it (a speed knob; see ars.rollout)")
+    speed_switch: float = setting(0.01, "per-step probability that a training episode redraws its v*")
 
     @property
     def conditioned(self) -> bool:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from ..envs.mujoco import DATASETS, MAIN_DATASETS, PAPER_DATASETS
 from ..lib import cli
+from ..lib.fields import setting
 from . import export
 from .generate import DEFAULT_SIZE, QUICK_SIZE, dataset_path, load
 from .stats import calibrate_threshold, markdown_table
@@ -35,10 +36,10 @@ PROG = "python -m tinyoraac.data"
 @dataclass
 class DataOptions:
     """The numbers of a ``data`` command (``data_size`` and ``data_seed`` as in ``OfflineConfig``)."""
-    data_size: int = DEFAULT_SIZE   # transitions of the dataset (D4RL's size: 1000000)
-    data_seed: int = 0              # seed of the rollouts and of the reward realization
-    workers: int = 2                # rollout processes
-    episodes: int = 500             # table: episodes per reference policy (200 or more for the docs' tables)
+    data_size: int = setting(DEFAULT_SIZE, "transitions of the dataset (D4RL's size: 1000000)")
+    data_seed: int = setting(0, "seed of the rollouts and of the reward realization")
+    workers: int = setting(2, "rollout processes")
+    episodes: int = setting(500, "table: episodes per reference policy (200 or more for the docs' tables)")
 
 
 def parser() -> argparse.ArgumentParser:

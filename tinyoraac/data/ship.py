@@ -21,7 +21,7 @@ import numpy as np
 
 from .ars import ENV_IDS, HORIZONS, PRESETS, ARSConfig, evaluate, make_pool, train
 from .policies import POLICY_DIR, load_policy, make_policy
-from ..lib import cli
+from ..lib import cli, fields
 from ..training import checkpoint
 from ..utils import TrainingInterrupted, as_generator, write_json
 
@@ -75,10 +75,6 @@ PROG = "python -m tinyoraac.behavior"
 FIELDS = [f for f in asdict(ARSConfig()) if f != "env"]     # the options of train, from ARSConfig
 POSITIVE = ("iterations", "n_directions", "top", "eval_every", "eval_episodes", "workers")
 NONNEGATIVE = ("seed", "hidden", "flip_limit", "speed_cap", "action_noise", "speed_lo", "speed_hi", "speed_switch")
-HELP = {"speed_lo": "the lowest target speed v* of a speed-knob policy (with --speed-hi > 0)",   # their comment
-        "speed_hi": "> 0: the policy takes a target speed v* in [speed_lo, speed_hi] as an extra input and is "
-                    "rewarded for tracking it (a speed knob; see ars.rollout)"}           # spans two lines
-
 OUT = "runs/behavior"      # train's --out: a folder of the user's, not the installed package's
 
 
@@ -106,7 +102,7 @@ def parser() -> argparse.ArgumentParser:
 def _preset_defaults(train: argparse.ArgumentParser) -> None:
     """Each ARSConfig option's help with the default it really has: the env's preset (``PRESETS``), which
     differs between the envs for some fields (``add_fields`` shows ARSConfig's own default)."""
-    notes = {**cli.comments(ARSConfig), **HELP}
+    notes = fields.help_of(ARSConfig)
     for action in train._actions:
         if action.dest in FIELDS:
             values = {env: getattr(PRESETS[env], action.dest) for env in sorted(PRESETS)}

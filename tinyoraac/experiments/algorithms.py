@@ -1,43 +1,71 @@
-"""The algorithms of Table 1: their rows, their agents, and how one offline run's settings become the agent's config.
+"""The algorithms of Table 1: their rows, their agents, and the agent config of one offline run.
 
 ``ALGORITHMS`` is an open registry (``register``): ``oraac`` (any distortion), ``o-d4pg``, ``raac`` and ``vae`` (the
-O-RAAC family, ``oraac.AGENT`` configured by ``oraac.Config.ALGOS``), ``o-wcpg`` (``baselines.wcpg``), ``bear``
+O-RAAC family, ``oraac.AGENT`` in the variants of ``oraac.Config.ALGOS``), ``o-wcpg`` (``baselines.wcpg``), ``bear``
 (``baselines.bear``) and ``behavior`` (no agent: the dataset's own estimate, Appendix "Behavior policies"). Every
-agent trains with the same loop (``training.loop.train``), from the config its entry builds out of the run's
-``offline.OfflineConfig``: the budget of its preset (``BUDGETS``), its seed, and its own defaults.
+agent trains with the same loop (``training.loop.train``) from the config ``agent_config`` makes: the agent's preset
+(``Config.preset``: ``"cpu"`` is Table 1's recipe, ``"paper"`` the Appendix's), its variant, the run's seed, what
+the dataset asks for (``defaults``: the paper's λ, BEAR's kernel), the run's own settings, what the variant fixes.
 """
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 from .. import distortions, oraac
 from ..agent import Agent
 from ..baselines import bear, wcpg
-
-# The CPU budget found by the study in docs/results.md ("The CPU budget"); "paper" is the Appendix's. The paper's critic merge
-# n = 16 with B = 128 (``--set critic_merge=16 --set batch_size=128``) halves Table 1's sweep but did not keep its
-# results (docs/speed.md: "What would halve the sweep"), so it is not the default.
-BUDGETS = {
-    "cpu": {"steps": 6_000, "agent": dict(gamma=0.9, mu=0.05, vae_hidden=(256, 256))},
-    "paper": {"steps": 200_000, "agent": {}},
-}
+from ..utils import TinyOraacError
 
 
 @dataclass(frozen=True)
 class Algorithm:
     label: str                       # its row in Table 1
     agent: Agent | None              # None: nothing is trained (the behaviour policy's own estimate)
-    config: Callable | None = None   # OfflineConfig -> the agent's config (also checks it when a run is set up)
+    variant: str | None = None       # the agent's variant (a key of its Config.ALGOS)
+    defaults: Callable = lambda dataset: {}     # dataset name -> settings a run takes unless it gives its own
+    fixed: dict = field(default_factory=dict)   # settings of the variant that a run cannot change
 
 
 ALGORITHMS: dict[str, Algorithm] = {}
 
 
-def register(name: str, label: str, agent: Agent | None, config: Callable | None = None) -> None:
+def register(name: str, label: str, agent: Agent | None, variant: str | None = None,
+             defaults: Callable = lambda dataset: {}, fixed: dict | None = None) -> None:
     """Add an algorithm to ``python -m tinyoraac.offline --algo NAME`` and to the table."""
-    ALGORITHMS[name] = Algorithm(label, agent, config)
+    ALGORITHMS[name] = Algorithm(label, agent, variant, defaults, fixed or {})
+
+
+def default_lam(dataset: str) -> float:
+    """The paper's λ for a dataset (Appendix "Hyperparameters"): 0.5 for halfcheetah-medium-paper, else 0.25.
+
+    The trade-off datasets all take 0.25, a recipe fixed before their results; the paper's 0.5 applies to the
+    paper-penalty halfcheetah-medium only. docs/results.md's "λ ablation on the trade-off data" measures the choice:
+    on halfcheetah-medium λ = 0.5's final checkpoints fall below the behaviour (final CVaR_0.1 −27 against 78
+    at 0.25 and the behaviour's 134), and λ = 0.05 is the best on both datasets measured."""
+    return 0.5 if dataset == "halfcheetah-medium-paper" else 0.25
+
+
+def agent_config(algo: str, dataset: str, seed: int, preset: str = "cpu", settings: dict | None = None):
+    """The agent config of an offline run of ``algo`` on ``dataset``: the agent's ``preset``, the variant, the seed,
+    the dataset's defaults, ``settings`` (the run's own: ``--set``, ``--steps``, ``--lam`` ...) and the variant's
+    fixed settings, in that order. An offline run evaluates every steps / 20 unless ``settings`` say otherwise.
+    None for an algorithm that trains nothing (the behaviour)."""
+    algorithm, settings = ALGORITHMS[algo], dict(settings or {})
+    if algorithm.agent is None:
+        if settings:
+            raise TinyOraacError(f"{algo} trains nothing: it takes no agent settings, got {sorted(settings)}")
+        return None
+    Config = algorithm.agent.Config
+    if "seed" in settings and settings["seed"] != seed:
+        raise TinyOraacError(f"the agent's seed {settings['seed']} is not the run's {seed}: give the seed once")
+    kw = {"seed": seed, **algorithm.defaults(dataset), **settings, **algorithm.fixed}
+    if "eval_every" not in settings:
+        kw["eval_every"] = max(1, kw.get("steps", Config.preset(preset, algorithm.variant).steps) // 20)
+    try:
+        return Config.preset(preset, algorithm.variant, **kw)
+    except TypeError as e:   # a setting the agent does not have
+        raise TinyOraacError(f"a setting in {sorted(settings)} is not one of {algo}'s: {e}") from None
 
 
 def config_class(name: str) -> type:
@@ -48,53 +76,32 @@ def config_class(name: str) -> type:
 
 
 def config_classes() -> tuple:
-    """Every registered algorithm's agent Config, once each, O-RAAC's first (a sweep's ``--agent`` takes any field)."""
+    """Every registered algorithm's agent Config, once each, O-RAAC's first (a sweep's ``--set`` takes any field)."""
     return tuple(dict.fromkeys([oraac.Config] + [config_class(n) for n in ALGORITHMS]))
 
 
-def _settings(cfg, first: dict, last: dict) -> dict:
-    """A run's agent settings: its preset's budget and sizes, seed, steps and evaluation period, then ``first``,
-    the run's own overrides (``cfg.agent``), then ``last`` (what the algorithm fixes)."""
-    r = cfg.resolved()
-    return {**BUDGETS[cfg.preset]["agent"], "seed": cfg.seed, "steps": r["steps"], **first,
-            "eval_every": r["eval_every"], **cfg.agent, **last}
+def _lam(dataset: str) -> dict:
+    return {"lam": default_lam(dataset)}
 
 
-def _preset(cfg) -> str:
-    return "paper" if cfg.preset == "paper" else "cpu"
+def _kernel(dataset: str) -> dict:
+    """BEAR's kernel per task (the authors' readme: gaussian for Walker2d, laplacian for Hopper)."""
+    return {"kernel": "gaussian" if dataset.startswith("walker2d") else "laplacian"}
 
 
-def oraac_config(cfg, variant: str) -> oraac.Config:
-    """The oraac.Config of a run of the family (sizes from the preset, the variant, the overrides)."""
-    last = {"distortion": cfg.distortion} if variant in ("oraac", "raac") else {}
-    if variant == "raac":
-        last["lam"] = 1.0
-    return oraac.Config.preset(_preset(cfg), variant, **_settings(cfg, {"lam": cfg.resolved()["lam"]}, last))
-
-
-def owcpg_config(cfg) -> wcpg.Config:
-    """The wcpg.Config of an O-WCPG run: the same budget, γ, μ, λ and sizes as O-RAAC's rows."""
-    return wcpg.Config.preset(_preset(cfg), "o-wcpg", **_settings(cfg, {"lam": cfg.resolved()["lam"]}, {}))
-
-
-def bear_config(cfg) -> bear.Config:
-    """The bear.Config of a run: the run's budget, γ and μ; the authors' kernel per task."""
-    kernel = "gaussian" if cfg.dataset.startswith("walker2d") else "laplacian"  # authors' readme: walker / hopper
-    return bear.Config.preset(_preset(cfg), **_settings(cfg, {"kernel": kernel}, {}))
-
-
-for _name, _label in (("oraac", "O-RAAC"), ("o-d4pg", "O-D4PG"), ("raac", "RAAC"), ("vae", "VAE")):
-    register(_name, _label, oraac.AGENT, functools.partial(oraac_config, variant=_name))
-register("o-wcpg", "O-WCPG", wcpg.AGENT, owcpg_config)
-register("bear", "BEAR", bear.AGENT, bear_config)
+for _name, _label in (("oraac", "O-RAAC"), ("o-d4pg", "O-D4PG"), ("vae", "VAE")):
+    register(_name, _label, oraac.AGENT, _name, _lam)
+register("raac", "RAAC", oraac.AGENT, "raac", fixed={"lam": 1.0})
+register("o-wcpg", "O-WCPG", wcpg.AGENT, "o-wcpg", _lam)
+register("bear", "BEAR", bear.AGENT, None, _kernel)
 register("behavior", "Behavior", None)
 
 
-def label(cfg) -> str:
+def label(algo: str, agent_config=None) -> str:
     """The Table 1 row of a run: ``O-RAAC_0.1``, ``O-RAAC_0.25``, ``O-RAAC_CPW``, ``O-D4PG``, ..."""
-    base = ALGORITHMS[cfg.algo].label
-    if cfg.algo != "oraac":
+    base = ALGORITHMS[algo].label
+    if algo != "oraac":
         return base
-    spec = distortions.label(cfg.distortion)
+    spec = distortions.label(agent_config.distortion)
     return {"cvar:0.1": "O-RAAC_0.1", "cvar:0.25": "O-RAAC_0.25", "cpw:0.71": "O-RAAC_CPW",
             "cpw": "O-RAAC_CPW"}.get(spec, f"O-RAAC[{spec}]")

@@ -58,12 +58,19 @@ def load(sweep: Path, datasets=None, rows=ROWS, seeds=range(5)) -> dict:
     return runs
 
 
+def steps_of(results: dict) -> int:
+    """The gradient steps of a run from its results.json: its agent's (older runs recorded them beside it)."""
+    config = results["config"]
+    agent = config.get("agent") or {}
+    return int(agent["steps"] if "steps" in agent else config["steps"])
+
+
 def study(runs: dict, budgets) -> dict:
     """``{dataset: {row: {"n", "budgets": {B: {"selected": {m: mean_std}, "last": ..., "minutes"}}, "bias"}}}``."""
     result: dict = {}
     for ds, rows in runs.items():
         for row, seeds in rows.items():
-            steps = min(s["config"]["steps"] for s in seeds)
+            steps = min(steps_of(s) for s in seeds)
             cell = {"n": len(seeds), "budgets": {}}
             for B in budgets:
                 if B > steps:
@@ -72,9 +79,9 @@ def study(runs: dict, budgets) -> dict:
                 cell["budgets"][B] = {
                     kind: {m: mean_std([p[kind][m] for p in picks]) for m in ("cvar_0.1", "mean")}
                     for kind in ("selected", "last")}
-                cell["budgets"][B]["minutes"] = float(np.median([s["runtime_s"] * B / s["config"]["steps"]
+                cell["budgets"][B]["minutes"] = float(np.median([s["runtime_s"] * B / steps_of(s)
                                                                 for s in seeds]) / 60)
-            full = [replay(s["evals"], s["config"]["steps"])["selected"]["cvar_0.1"] - s["selected"]["cvar_0.1"]
+            full = [replay(s["evals"], steps_of(s))["selected"]["cvar_0.1"] - s["selected"]["cvar_0.1"]
                     for s in seeds]
             cell["bias"] = mean_std(full)   # 20-episode value of the selection minus its 100-episode value
             result.setdefault(ds, {})[row] = cell

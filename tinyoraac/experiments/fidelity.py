@@ -72,7 +72,7 @@ def load_agent(folder, which: str = "selected"):
         raise TinyOraacError(f"{folder / (which + '.npz')} is missing: the run has not finished")
     saved = nn.load(folder / f"{which}.npz")
     S, A = saved["s_mean"].shape[0], saved["params"]["actor"][-1]["W"].shape[1]      # the actor's output is (A,)
-    state = agent.init(cfg.agent_config(), S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"], saved["s_std"])
+    state = agent.init(cfg.agent, S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"], saved["s_std"])
     state.params.update(saved["params"])
     return cfg, agent, state
 
@@ -180,7 +180,7 @@ def check_run(folder, which: str = "selected", states: int = 24, episodes: int =
     cfg, agent, state = load_agent(folder, which)       # refused here, before a dataset is made or loaded
     ds = dataset if dataset is not None else data.load(cfg.dataset, size=cfg.data_size, seed=cfg.data_seed)
     out = critic_fidelity(agent, state, ds, cfg.dataset, states=states, episodes=episodes, seed=seed)
-    out.update(dataset=cfg.dataset, algo=cfg.algo, seed=cfg.seed, which=which, run=cfg.resolved())
+    out.update(dataset=cfg.dataset, algo=cfg.algo, seed=cfg.seed, which=which, run=cfg.to_dict())
     results = Path(folder) / "results.json"
     if which == "selected" and results.is_file():     # the step the protocol selected, where the run says it
         out["step"] = json.loads(results.read_text())["selected"].get("step")

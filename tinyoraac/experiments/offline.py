@@ -29,73 +29,58 @@ from typing import Callable
 
 import numpy as np
 
-from .. import data, distortions, nn
+from .. import data, nn
 from ..envs.mujoco import dataset_spec, make_env
+from ..lib import fields
+from ..lib.fields import setting
 from ..training import checkpoint, evaluate, loop, population, population_offline
 from ..training.evaluate import EVAL_SEED, FINAL_SEED, risk_histogram  # the episode seeds of the protocol
 from ..utils import DivergenceError, TinyOraacError, write_json
-from .algorithms import ALGORITHMS, BUDGETS, label, register  # noqa: F401  (register: for other files' algorithms)
+from . import algorithms
+from .algorithms import ALGORITHMS, agent_config, register  # noqa: F401  (register: for other files' algorithms)
 
 
 @dataclass
 class OfflineConfig:
-    """One (dataset, algorithm, seed) run. ``None`` fields take the per-dataset default of ``defaults``."""
-    dataset: str = "hopper-medium"         # dataset name (python -m tinyoraac.data list)
-    algo: str = "oraac"                    # algorithm (see ALGORITHMS)
-    distortion: str = "cvar:0.1"           # risk distortion of oraac / raac (any spec, or file.py:function)
-    seed: int = 0                          # seed of training and evaluation
-    preset: str = "cpu"                    # network sizes: "cpu" (minutes) or "paper" (Appendix, hours)
-    steps: int | None = None               # gradient steps (None: the preset's budget)
-    eval_every: int | None = None          # gradient steps between evaluations (None: steps / 20)
-    eval_episodes: int = 20                # episodes per training-time evaluation (paper: 20)
-    final_episodes: int = 100              # episodes of the final evaluation (paper: 100)
-    lam: float | None = None               # λ (None: 0.5 for halfcheetah-medium-paper, else 0.25)
-    data_size: int = data.DEFAULT_SIZE     # transitions of the dataset
-    data_seed: int = 0                     # seed the dataset was made with
-    agent: dict = field(default_factory=dict)  # further overrides of the agent's Config, e.g. {"gamma": 0.9}
+    """One (dataset, algorithm, seed) run: the experiment's own settings, and the agent's config ``agent``, made
+    from the agent's preset and the run's ``settings`` (``algorithms.agent_config``; None for the behaviour)."""
+    dataset: str = setting("hopper-medium", "dataset name (python -m tinyoraac.data list)")
+    algo: str = setting("oraac", "algorithm (see ALGORITHMS)")
+    seed: int = setting(0, "seed of training and evaluation", at_least=0)
+    preset: str = setting("cpu", "the agent's preset: \"cpu\" (Table 1's recipe, minutes) or \"paper\" (the "
+                                 "Appendix's, hours)", choices=("cpu", "paper"))
+    eval_episodes: int = setting(20, "episodes per training-time evaluation (paper: 20)", at_least=1)
+    final_episodes: int = setting(100, "episodes of the final evaluation (paper: 100)", at_least=1)
+    data_size: int = setting(data.DEFAULT_SIZE, "transitions of the dataset", at_least=1)
+    data_seed: int = setting(0, "seed the dataset was made with", at_least=0)
+    settings: dict = setting(help="the agent's settings that differ from its preset, e.g. {\"steps\": 12000}",
+                             factory=dict)
+    agent: object = dataclasses.field(init=False, repr=False, compare=False)   # the agent's Config (or None)
 
     def __post_init__(self):
+        fields.check(self)
         dataset_spec(self.dataset)  # raises with the list of names
-        self.distortion = distortions.get(self.distortion)  # parsed and checked once, here
         if self.algo not in ALGORITHMS:
             raise TinyOraacError(f"unknown algorithm {self.algo!r}; choose one of {sorted(ALGORITHMS)}")
-        if self.preset not in BUDGETS:
-            raise TinyOraacError(f"unknown preset {self.preset!r}; choose one of {sorted(BUDGETS)}")
-        if self.eval_episodes < 1 or self.final_episodes < 1:
-            raise TinyOraacError("eval_episodes and final_episodes must be at least 1")
-        if ALGORITHMS[self.algo].config:  # every agent setting, before any data is made
-            try:
-                batch = self.agent_config().batch_size
-            except TypeError as e:
-                raise TinyOraacError(f"a setting in {sorted(self.agent)} is not one of {self.algo}'s: {e}") from None
-            if batch > self.data_size:  # the dataset has exactly data_size transitions: known before it is made
-                raise TinyOraacError(f"batch_size {batch} is larger than the dataset ({self.data_size} transitions); "
-                                     f"lower batch_size to at most {self.data_size} or raise data_size")
+        self.agent = agent_config(self.algo, self.dataset, self.seed, self.preset, self.settings)  # checks them all
+        if self.agent is not None and self.agent.batch_size > self.data_size:  # known before the data are made
+            raise TinyOraacError(f"batch_size {self.agent.batch_size} is larger than the dataset ({self.data_size} "
+                                 f"transitions); lower batch_size to at most {self.data_size} or raise data_size")
 
-    @property
-    def default_lam(self) -> float:
-        """The paper's λ for this dataset (Appendix "Hyperparameters"): 0.5 for HalfCheetah-medium, else 0.25.
-
-        The trade-off datasets all take 0.25, a recipe fixed before their results; the paper's 0.5 applies to the
-        paper-penalty halfcheetah-medium only. docs/results.md's "λ ablation on the trade-off data" measures the choice:
-        on halfcheetah-medium λ = 0.5's final checkpoints fall below the behaviour (final CVaR_0.1 −27 against 78
-        at 0.25 and the behaviour's 134), and λ = 0.05 is the best on both datasets measured."""
-        return 0.5 if self.dataset == "halfcheetah-medium-paper" else 0.25
-
-    def resolved(self) -> dict:
-        """Every setting of the run, with the defaults filled in (what results.json records), and the dataset's
-        design (risk spec, behaviour policies): a run on a redesigned dataset of the same name is another run."""
-        steps = self.steps or BUDGETS[self.preset]["steps"]
-        lam = self.lam if self.lam is not None else self.default_lam
+    def to_dict(self) -> dict:
+        """What results.json and run.json record: the run's settings, the agent's whole config (or None), and the
+        dataset's design (risk spec, behaviour policies): a run on a redesigned dataset of the same name is
+        another run. Two runs are the same run when their ``to_dict`` are equal (``table.is_done``)."""
         spec = dataset_spec(self.dataset)
         design = {"risk": spec.risk.to_dict(), "policies": [list(p) for p in spec.policies],
                   "switch": spec.switch, "speeds": list(spec.speeds)}
-        return {**dataclasses.asdict(self), "distortion": distortions.label(self.distortion), "steps": steps,
-                "lam": lam, "eval_every": self.eval_every or max(1, steps // 20), "design": design}
+        own = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("settings", "agent")}
+        return {**own, "agent": None if self.agent is None else self.agent.to_dict(), "design": design}
 
-    def agent_config(self):
-        """The config of this run's agent (``experiments/algorithms.py``): sizes, budget, variant, overrides."""
-        return ALGORITHMS[self.algo].config(self)
+    @property
+    def label(self) -> str:
+        """The run's Table 1 row: ``O-RAAC_0.1``, ``O-D4PG``, ``VAE``, ..."""
+        return algorithms.label(self.algo, self.agent)
 
 
 def saved_config(folder) -> OfflineConfig:
@@ -104,9 +89,13 @@ def saved_config(folder) -> OfflineConfig:
         saved = json.loads((Path(folder) / "run.json").read_text())
     except OSError:
         raise TinyOraacError(f"{folder}: no run.json there; is it a run folder?") from None
-    design = saved.pop("design", None)
-    cfg = OfflineConfig(**saved)
-    if design is not None and json.loads(json.dumps(cfg.resolved()["design"])) != design:
+    design, agent = saved.pop("design", None), saved.pop("agent", None)
+    try:
+        cfg = OfflineConfig(**saved, settings=agent or {})
+    except TypeError:
+        raise TinyOraacError(f"{folder}/run.json was written by an earlier version of tinyoraac (its settings are "
+                             f"not today's fields); run it again in another folder") from None
+    if design is not None and json.loads(json.dumps(cfg.to_dict()["design"])) != design:
         raise TinyOraacError(f"{folder} was trained on an earlier design of {cfg.dataset} (risk or behaviour "
                              f"policies differ from the registry's); start a new run in another folder")
     return cfg
@@ -166,11 +155,11 @@ def run_population(cfgs: list, outs: list, dataset: dict | None = None, checkpoi
         raise TinyOraacError("the runs of a population need one dataset and one agent")
     ds = dataset if dataset is not None else data.load(first.dataset, size=first.data_size, seed=first.data_seed)
     runs = [_training_run(c, o, ds, checkpoint_every, resume) for c, o in zip(cfgs, outs)]
-    histories = population_offline.train(runs, name="/".join(dict.fromkeys(label(c) for c in cfgs)))
+    histories = population_offline.train(runs, name="/".join(dict.fromkeys(c.label for c in cfgs)))
     share, out_list, failed = (time.time() - t0) / len(cfgs), [], []
     for cfg, out, history in zip(cfgs, outs, histories):
         if isinstance(history, DivergenceError):
-            failed.append(f"{label(cfg)} seed {cfg.seed}: {history}")
+            failed.append(f"{cfg.label} seed {cfg.seed}: {history}")
             continue
         t1, results = time.time(), _results(cfg, ds)
         _select_and_evaluate(cfg, out, ds, history, results)
@@ -186,11 +175,11 @@ def run_population(cfgs: list, outs: list, dataset: dict | None = None, checkpoi
 def population_ok(cfg: OfflineConfig) -> bool:
     """Can this run train in a population (``run_population``)? Agents of oraac and wcpg (not BCQ's best of n)."""
     algo = ALGORITHMS[cfg.algo]
-    return algo.agent is not None and population.unsupported(cfg.agent_config()) is None
+    return algo.agent is not None and population.unsupported(cfg.agent) is None
 
 
 def _results(cfg: OfflineConfig, ds: dict) -> dict:
-    return {"config": cfg.resolved(), "label": label(cfg), "dataset": {k: ds["metadata"].get(k) for k in
+    return {"config": cfg.to_dict(), "label": cfg.label, "dataset": {k: ds["metadata"].get(k) for k in
                                                                      ("name", "env_id", "risk", "size")}}
 
 
@@ -200,16 +189,16 @@ def _training_run(cfg: OfflineConfig, out, ds: dict, checkpoint_every: int, resu
     def evaluate_fn(act_fn):
         return evaluate_policy(cfg.dataset, act_fn, cfg.eval_episodes, EVAL_SEED + 1000 * cfg.seed)
     if out is not None:
-        write_json(Path(out) / "run.json", cfg.resolved())
+        write_json(Path(out) / "run.json", cfg.to_dict())
     agent = ALGORITHMS[cfg.algo].agent
     kw = dict(evaluate=evaluate_fn, checkpoint_dir=out, checkpoint_every=checkpoint_every if out is not None else 0)
     try:
-        return loop.Run(agent, cfg.agent_config(), ds, resume=bool(resume) and out is not None, **kw)
+        return loop.Run(agent, cfg.agent, ds, resume=bool(resume) and out is not None, **kw)
     except checkpoint.CheckpointMismatch as e:
         if resume != "auto":
             raise
         print(f"tinyoraac: {e}; starting this run afresh", file=sys.stderr)
-        return loop.Run(agent, cfg.agent_config(), ds, resume=False, **kw)
+        return loop.Run(agent, cfg.agent, ds, resume=False, **kw)
 
 
 def _select_and_evaluate(cfg: OfflineConfig, out, ds: dict, history: dict, results: dict) -> None:

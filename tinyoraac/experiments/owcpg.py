@@ -27,7 +27,7 @@ def load_run(folder, which: str = "selected"):
     cfg = saved_config(folder)
     saved = nn.load(Path(folder) / f"{which}.npz")
     S, A = saved["s_mean"].shape[0], saved["params"]["actor"][-1]["W"].shape[1]
-    state = wcpg.init(cfg.agent_config(), S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"], saved["s_std"])
+    state = wcpg.init(cfg.agent, S, A, -1.0, 1.0, np.random.default_rng(0), saved["s_mean"], saved["s_std"])
     state.params = saved["params"]
     return state
 

@@ -13,77 +13,83 @@ report, ``current``, leaves them out). The table: CVaR_0.1, Mean, Duration besid
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from .. import data
 from ..envs.mujoco import MAIN_DATASETS  # noqa: F401  (Table 1's datasets: budget.py and the command read them here)
-from ..lib import process
+from ..lib import fields, process
+from ..lib.fields import setting
 from ..metrics import mean_std
 from ..training import checkpoint
 from ..utils import TinyOraacError, check_seeds
 from . import offline
-from .algorithms import ALGORITHMS
+from .algorithms import ALGORITHMS, default_lam
 
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())["table1_offline_mujoco"]
 METRICS = ("cvar_0.1", "mean", "duration")
 # Table 1's rows: name -> the OfflineConfig fields that make it (``add_row`` adds one).
 ROWS = {
-    "O-RAAC_0.1": dict(algo="oraac", distortion="cvar:0.1"),
-    "O-RAAC_0.25": dict(algo="oraac", distortion="cvar:0.25"),
-    "O-RAAC_CPW": dict(algo="oraac", distortion="cpw:0.71"),
+    "O-RAAC_0.1": dict(algo="oraac", settings={"distortion": "cvar:0.1"}),
+    "O-RAAC_0.25": dict(algo="oraac", settings={"distortion": "cvar:0.25"}),
+    "O-RAAC_CPW": dict(algo="oraac", settings={"distortion": "cpw:0.71"}),
     "O-D4PG": dict(algo="o-d4pg"),
-    "RAAC": dict(algo="raac", distortion="cvar:0.1"),
+    "RAAC": dict(algo="raac", settings={"distortion": "cvar:0.1"}),
     "VAE": dict(algo="vae"),
     "Behavior": dict(algo="behavior"),
-    "O-WCPG": dict(algo="o-wcpg"),   # issue 7: tinyoraac/owcpg.py
-    "BEAR": dict(algo="bear"),       # issue 7: tinyoraac/baselines/bear.py
+    "O-WCPG": dict(algo="o-wcpg"),   # baselines/wcpg.py with the VAE and the perturbation actor
+    "BEAR": dict(algo="bear"),       # baselines/bear.py
 }
+# Settings that make a run longer or shorter, not another variant: they name no folder and no row
+BUDGET_SETTINGS = ("steps", "eval_every")
 
 
-def add_row(name: str, **fields) -> None:
-    """A new row of the table, e.g. ``add_row("O-RAAC_0.5", algo="oraac", distortion="cvar:0.5")``."""
-    ROWS[name] = fields
+def add_row(name: str, algo: str, **settings) -> None:
+    """A new row of the table, e.g. ``add_row("O-RAAC_0.5", "oraac", distortion="cvar:0.5")``: an algorithm
+    and the agent settings that make the row."""
+    ROWS[name] = dict(algo=algo, settings=settings)
 
 
 
 @dataclass
 class SweepConfig:
-    """The sweep of ``python -m tinyoraac.table`` (its options are these fields; ``run`` runs it)."""
-    datasets: tuple = tuple(MAIN_DATASETS)  # dataset names: Table 1's six, or NAME-paper for the paper's penalties
-    rows: tuple = tuple(ROWS)               # rows of the table (names of ROWS)
-    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # training seeds of every (dataset, row)
-    distortions: tuple = ()                 # an extra O-RAAC row per distortion spec (cvar:0.3, my_risk.py:fn)
-    lambdas: tuple[float, ...] = ()         # λ values of the ablation sweep (none: each dataset's default λ)
-    steps: int | None = None                # gradient steps per run (None: the preset's)
-    preset: str = "cpu"                     # network sizes and budget: "cpu" (minutes) or "paper" (hours)
-    eval_every: int | None = None           # steps between evaluations (None: steps / 20)
-    eval_episodes: int = 20                 # episodes per training-time evaluation (paper: 20)
-    final_episodes: int = 100               # episodes of the final evaluation (paper: 100)
-    data_size: int = data.DEFAULT_SIZE  # transitions of each dataset
-    data_seed: int = 0                      # seed the datasets were made with
-    agent: dict = field(default_factory=dict)  # agent settings for every run (--set; the runs get their own folders)
-    workers: int = 2                        # local worker processes (one BLAS thread each)
-    checkpoint_every: int = 1000            # steps between a run's checkpoints, from which a stopped run continues
-    population: bool = True                 # train the seeds of a (dataset, row) as one population (same numbers)
-    out: str = "runs/table"                 # where the runs, table.md and table.json go
+    """The sweep of ``python -m tinyoraac.table`` (its options are these fields; ``run`` runs it): a grid of
+    datasets × rows × λ × seeds over the template run ``run``, each job ``dataclasses.replace(run, ...)``."""
+    datasets: tuple = setting(tuple(MAIN_DATASETS), "dataset names: Table 1's six, or NAME-paper for the paper's "
+                                                    "penalties")
+    rows: tuple = setting(tuple(ROWS), "rows of the table (names of ROWS)")
+    seeds: tuple[int, ...] = setting((0, 1, 2, 3, 4), "training seeds of every (dataset, row)", at_least=0)
+    distortions: tuple = setting((), "an extra O-RAAC row per distortion spec (cvar:0.3, my_risk.py:fn)")
+    lambdas: tuple[float, ...] = setting((), "λ values of the ablation sweep (none: each dataset's default λ)",
+                                         at_least=0)
+    settings: dict = setting(help="agent settings of every run (--set KEY=VALUE, --steps; the runs get their own "
+                                  "folders, but for the budget's steps and eval_every)", factory=dict)
+    run: offline.OfflineConfig = setting(help="the template run: the preset, the episodes and the data of every job",
+                                         factory=offline.OfflineConfig)
+    workers: int = setting(2, "local worker processes (one BLAS thread each)", at_least=1)
+    checkpoint_every: int = setting(1000, "steps between a run's checkpoints, from which a stopped run continues",
+                                    at_least=0)
+    population: bool = setting(True, "train the seeds of a (dataset, row) as one population (same numbers)")
+    out: str = setting("runs/table", "where the runs, table.md and table.json go")
+
+    def __post_init__(self):
+        fields.check(self)
 
     def jobs(self) -> list:
         """``(row, OfflineConfig, folder)`` of every run; checks every name and setting (nothing runs)."""
         rows = list(dict.fromkeys(tuple(self.rows) + tuple(distortion_rows(self.distortions))))
         check_seeds(self.seeds)
         return make_jobs(self.datasets, rows, self.seeds, Path(self.out), lambdas=self.lambdas or (None,),
-                         steps=self.steps, preset=self.preset, eval_every=self.eval_every,
-                         eval_episodes=self.eval_episodes, final_episodes=self.final_episodes,
-                         data_size=self.data_size, data_seed=self.data_seed, agent=self.agent)
+                         template=self.run, settings=self.settings)
 
 
 def run(cfg: SweepConfig, executor: cf.Executor | None = None, log=print) -> dict:
     """Make the datasets, run the jobs not yet done, return the table (``collect``) of every finished one."""
     jobs = cfg.jobs()
     for name in dict.fromkeys(c.dataset for _, c, _ in jobs):  # once, here, rather than in every worker at once
-        data.load(name, size=cfg.data_size, seed=cfg.data_seed)
+        data.load(name, size=cfg.run.data_size, seed=cfg.run.data_seed)
     sweep(jobs, cfg.workers, executor=executor, log=log, checkpoint_every=cfg.checkpoint_every,
           population=cfg.population)
     return collect(current(jobs))
@@ -91,8 +97,8 @@ def run(cfg: SweepConfig, executor: cf.Executor | None = None, log=print) -> dic
 
 def distortion_rows(specs) -> list:
     """An O-RAAC row per distortion spec (a built-in, ``file.py:fn`` or ``module:fn``): their names."""
-    cfgs = [offline.OfflineConfig(algo="oraac", distortion=spec) for spec in specs]  # all parsed and checked first
-    rows = {offline.label(cfg): dict(algo="oraac", distortion=cfg.distortion) for cfg in cfgs}
+    cfgs = [offline.OfflineConfig(algo="oraac", settings={"distortion": spec}) for spec in specs]  # all checked first
+    rows = {cfg.label: dict(algo="oraac", settings={"distortion": cfg.agent.distortion}) for cfg in cfgs}
     ROWS.update(rows)
     return list(rows)
 
@@ -103,29 +109,36 @@ def _value(v) -> str:
         else str(v).replace("/", "_")
 
 
-def job_dir(out: Path, cfg: offline.OfflineConfig, row: str) -> Path:
+def variant(settings: dict) -> dict:
+    """The settings of a job that make it a variant of its row (all but ``BUDGET_SETTINGS``), by name."""
+    return {k: v for k, v in sorted(settings.items()) if k not in BUDGET_SETTINGS}
+
+
+def job_dir(out: Path, cfg: offline.OfflineConfig, row: str, lam: float | None = None,
+            settings: dict | None = None) -> Path:
     """``OUT/<dataset>/<row>[/lam<λ>][/<key><value>...]/seed<k>``.
 
-    A λ equal to the dataset's default is Table 1's own run; each ``--set`` agent setting adds a folder, so a
-    sweep of a setting never touches the runs of another."""
-    lam = "" if cfg.lam is None or cfg.lam == cfg.default_lam else f"/lam{cfg.lam:g}"
-    sets = "".join(f"/{k}{_value(v)}" for k, v in sorted(cfg.agent.items()))
+    A λ equal to the dataset's default is Table 1's own run; each ``--set`` agent setting (``settings``, but the
+    budget's) adds a folder, so a sweep of a setting never touches the runs of another."""
+    lam = "" if lam is None or lam == default_lam(cfg.dataset) else f"/lam{lam:g}"
+    sets = "".join(f"/{k}{_value(v)}" for k, v in variant(settings or {}).items())
     return Path(out) / cfg.dataset / f"{row}{lam}{sets}" / f"seed{cfg.seed}"
 
 
-def row_key(row: str, cfg: offline.OfflineConfig) -> str:
+def row_key(row: str, lam: float | None = None, settings: dict | None = None) -> str:
     """The table row of a job: ``ROW``, ``ROW λ=x`` for a λ run, plus `` key=value`` per agent setting."""
-    return row + ("" if cfg.lam is None else f" λ={cfg.lam:g}") + "".join(
-        f" {k}={_value(v)}" for k, v in sorted(cfg.agent.items()))
+    return row + ("" if lam is None else f" λ={lam:g}") + "".join(
+        f" {k}={_value(v)}" for k, v in variant(settings or {}).items())
 
 
 def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
-    """A finished run with these settings: its results.json's and its agent's whole config (its last checkpoint's)."""
+    """A finished run of this very config: its results.json's ``config`` is ``cfg.to_dict()`` (the run's settings
+    and its agent's whole config), and its last checkpoint has the same agent config."""
     try:
-        same = json.loads((folder / "results.json").read_text())["config"] == json.loads(json.dumps(cfg.resolved()))
+        same = json.loads((folder / "results.json").read_text())["config"] == json.loads(json.dumps(cfg.to_dict()))
     except (OSError, ValueError, KeyError):
         return False
-    return same and (ALGORITHMS[cfg.algo].config is None or resumes_at(folder, cfg) is not None)
+    return same and (cfg.agent is None or resumes_at(folder, cfg) is not None)
 
 
 def current(jobs: list) -> list:
@@ -135,13 +148,13 @@ def current(jobs: list) -> list:
 
 def resumes_at(folder: Path, cfg: offline.OfflineConfig) -> int | None:
     """The step a run in ``folder`` will continue from: that of a checkpoint with the run's settings, else None."""
-    if not checkpoint.exists(folder) or ALGORITHMS[cfg.algo].config is None:
+    if not checkpoint.exists(folder) or cfg.agent is None:
         return None
     try:
         meta = checkpoint.load_meta(folder)
     except (OSError, ValueError, TinyOraacError):
         return None  # unreadable: the run starts afresh
-    same = meta.get("config") == checkpoint.jsonable(cfg.agent_config().to_dict())
+    same = meta.get("config") == checkpoint.jsonable(cfg.agent.to_dict())
     return int(meta["step"]) if same else None
 
 
@@ -174,18 +187,27 @@ def populations(todo: list, workers: int = 1) -> list:
     return units
 
 
-def make_jobs(datasets, rows, seeds, out, lambdas=(None,), **overrides) -> list:
-    """``(row, OfflineConfig, folder)`` per dataset × row × λ × seed; ``seeds`` a list (or a count: 0..N-1)."""
+def make_jobs(datasets, rows, seeds, out, lambdas=(None,), template: offline.OfflineConfig | None = None,
+              settings: dict | None = None) -> list:
+    """``(row key, OfflineConfig, folder)`` per dataset × row × λ × seed, each job ``dataclasses.replace`` of the
+    ``template`` run (default ``OfflineConfig()``) with its dataset, algorithm, seed and agent settings: the
+    sweep's ``settings``, then the row's and the λ's; ``seeds`` a list (or a count: 0..N-1)."""
     seeds = range(seeds) if isinstance(seeds, int) else seeds
+    template, settings = template or offline.OfflineConfig(), settings or {}
     jobs = []
     for name in datasets:
         for row in rows:
             if row not in ROWS:
                 raise TinyOraacError(f"unknown row {row!r}; choose from {list(ROWS)}")
-            for lam in lambdas if ROWS[row]["algo"] not in ("behavior", "vae", "bear") else (None,):  # no λ there
+            algo = ROWS[row]["algo"]
+            sweep_settings = {} if ALGORITHMS[algo].agent is None else settings   # the behaviour trains nothing
+            for lam in lambdas if algo not in ("behavior", "vae", "bear") else (None,):  # no λ there
+                own = {**ROWS[row].get("settings", {}), **({} if lam is None else {"lam": lam})}
                 for seed in seeds:
-                    cfg = offline.OfflineConfig(dataset=name, seed=seed, lam=lam, **{**ROWS[row], **overrides})
-                    jobs.append((row, cfg, job_dir(out, cfg, row)))
+                    cfg = dataclasses.replace(template, dataset=name, algo=algo, seed=seed,
+                                              settings={**sweep_settings, **own})
+                    jobs.append((row_key(row, lam, sweep_settings), cfg,
+                                 job_dir(out, cfg, row, lam, sweep_settings)))
     return jobs
 
 
@@ -230,7 +252,7 @@ def finished(jobs: list):
             res = json.loads((folder / "results.json").read_text())
         except OSError:                  # none, or unreadable: not a finished run
             continue
-        yield row_key(row, cfg), cfg, res
+        yield row, cfg, res
 
 
 def load_runs(jobs: list) -> dict:
@@ -252,8 +274,9 @@ def write_figures(jobs: list, out: Path, runs: dict | None = None, prefix: str =
         close(plots_offline.risk_histograms(runs, path=paths[-1]))
     points: dict = {}                    # {(row, dataset): {λ: [selected CVaR_0.1 per seed]}}, λ runs only
     for key, cfg, res in finished(jobs):
-        if cfg.lam is not None:
-            points.setdefault((key.replace(f" λ={cfg.lam:g}", ""), cfg.dataset), {}).setdefault(cfg.lam, []).append(
+        if " λ=" in key:    # a λ run: its row without the λ, by dataset
+            lam = cfg.agent.lam
+            points.setdefault((key.replace(f" λ={lam:g}", ""), cfg.dataset), {}).setdefault(lam, []).append(
                 res["selected"]["cvar_0.1"])
     if points:                           # a series per dataset (and per row, when several rows have λ runs)
         rows = list(dict.fromkeys(row for row, _ in points))

@@ -2,11 +2,11 @@
 converter of values by a field's type, one check of output folders, one error wrapper.
 
 - ``add_fields(parser, Config, ...)`` gives each field ``name`` an option ``--name`` (underscores as dashes)
-  whose type comes from the field's annotation, whose help text is the comment written beside the field in the
-  source, and whose default is the field's. The parsed value is ``None`` unless the user gave the option, so
+  whose type comes from the field's annotation, whose help text and domain are the field's own (``lib/fields.py``:
+  ``setting(default, help, at_least=...)``), and whose default is the field's. The parsed value is ``None`` unless the user gave the option, so
   ``given(args, Config)`` returns only what was typed (explicit options win over ``--quick``, say).
 - ``settings(["batch_size=64"], Config)`` converts ``--set KEY=VALUE`` by the field's type and lists the valid
-  keys when one is wrong.
+  keys when one is wrong; ``--set agent.batch_size=64`` is the same (the agent's config is a run's ``agent``).
 - ``command(body)`` runs a command's ``body(argv)``: a :class:`UsageError` (a wrong invocation) exits 2, any
   other ``TinyOraacError`` or a ``DivergenceError`` (a runtime failure) exits 1, each as one line ``error: ...``;
   Ctrl-C exits 130 with where the work was saved; a reader leaving (``| head``) ends the output, not the work. No
@@ -21,19 +21,16 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import inspect
-import io
 import json
 import math
 import os
 import sys
 import tempfile
-import tokenize
 import typing
 from pathlib import Path
 
 from ..utils import DivergenceError, TinyOraacError
-from . import process
+from . import fields, process
 
 
 class UsageError(TinyOraacError):
@@ -53,25 +50,6 @@ class Parser(argparse.ArgumentParser):
 # ---------------------------------------------------------------------------------------------------------------
 # Options from a config dataclass
 # ---------------------------------------------------------------------------------------------------------------
-def comments(cls) -> dict[str, str]:
-    """``{field: the comment beside it in the source}`` for ``cls`` and the dataclasses it inherits from."""
-    out: dict[str, str] = {}
-    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
-        try:
-            source = inspect.getsource(klass)
-        except (OSError, TypeError):
-            continue
-        tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
-        body = next(len(t.string) for t in tokens if t.type == tokenize.INDENT)  # the class body's column
-        line_name: dict[int, str] = {}
-        for tok in tokens:
-            if tok.type == tokenize.NAME and tok.start[1] == body and tok.start[0] not in line_name:
-                line_name[tok.start[0]] = tok.string
-            elif tok.type == tokenize.COMMENT and tok.start[0] in line_name:
-                out[line_name[tok.start[0]]] = tok.string.lstrip("#").strip()
-    return {k: v for k, v in out.items() if k in {f.name for f in dataclasses.fields(cls)}}
-
-
 def field_type(cls, name: str):
     """``(kind, optional)`` of a field: kind is int, float, bool, str, tuple or dict (``object``: str)."""
     hint = typing.get_type_hints(cls)[name]
@@ -130,18 +108,22 @@ def _element(default, cls=None, name: str = ""):
 
 def add_fields(parser: argparse.ArgumentParser, cls, names=None, flags: dict | None = None,
                help: dict | None = None, positive=(), nonnegative=()) -> None:
-    """An option per field of ``cls`` (``names``: those, in that order). ``flags`` renames options
-    (``{"env_steps": "--steps"}``), ``help`` replaces help texts; ``positive`` and ``nonnegative`` fields refuse
-    values below 1 and below 0. Every option's parsed value is ``None`` unless given (see :func:`given`)."""
-    notes, fields = comments(cls), {f.name: f for f in dataclasses.fields(cls)}
-    for name in names or fields:
-        f = fields[name]
+    """An option per field of ``cls`` (``names``: those, in that order), its help line the field's (``lib/fields.py``).
+    ``flags`` renames options (``{"env_steps": "--steps"}``), ``help`` replaces help texts; a field whose domain is
+    ``at_least`` 0 or 1 (or that is named in ``positive`` or ``nonnegative``) refuses values below it as the
+    command line is read. Every option's parsed value is ``None`` unless given (see :func:`given`)."""
+    notes, by_name = fields.help_of(cls), {f.name: f for f in dataclasses.fields(cls)}
+    for name in names or by_name:
+        f = by_name[name]
         kind, optional = field_type(cls, name)
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         text = (help or {}).get(name) or notes.get(name) or name.replace("_", " ")
-        text = text.replace("(None: ", "(default: ").replace("%", "%%") + (f" (default: {_show(default)})" if default not in (None, "", ()) else "")
+        text = text.replace("(None: ", "(default: ").replace("%", "%%")
+        if default not in (None, "", ()) and "default: " not in text:    # a help line naming its default keeps it
+            text += f" (default: {_show(default)})"
         flag = (flags or {}).get(name, "--" + name.replace("_", "-"))
-        bound = 1 if name in positive else 0 if name in nonnegative else None
+        least = f.metadata.get("tinyoraac", {}).get("at_least")
+        bound = 1 if name in positive else 0 if name in nonnegative else least if least in (0, 1) else None
         kw = dict(dest=name, default=None, help=text)
         if kind is bool:
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
@@ -187,18 +169,19 @@ def settings(items, cls, exclude=(), what: str | None = None) -> dict:
     dataclass, or a tuple of them: the first that has KEY); a :class:`UsageError` lists the valid keys for an
     unknown one and names the type for a wrong value."""
     classes = cls if isinstance(cls, tuple) else (cls,)
-    fields = {}
+    known = {}
     for c in reversed(classes):
-        fields.update({f.name: (c, f) for f in dataclasses.fields(c) if f.name not in exclude})
+        known.update({f.name: (c, f) for f in dataclasses.fields(c) if f.name not in exclude})
     what = what or " or ".join(f"a field of {c.__module__.replace('tinyoraac.', '')}.{c.__name__}" for c in classes)
     out = {}
     for item in items:
         key, eq, text = item.partition("=")
         if not eq:
-            raise UsageError(f"--set {item!r}: write KEY=VALUE, KEY {what}: {', '.join(sorted(fields))}")
-        if key not in fields:
-            raise UsageError(f"--set {key}=...: {key!r} is not {what}; valid keys: {', '.join(sorted(fields))}")
-        c, f = fields[key]
+            raise UsageError(f"--set {item!r}: write KEY=VALUE, KEY {what}: {', '.join(sorted(known))}")
+        key = key.removeprefix("agent.")       # --set agent.gamma=0.9: the run's agent's field, as --set gamma=0.9
+        if key not in known:
+            raise UsageError(f"--set {key}=...: {key!r} is not {what}; valid keys: {', '.join(sorted(known))}")
+        c, f = known[key]
         kind, optional = field_type(c, key)
         default = f.default if f.default is not dataclasses.MISSING else None
         try:
@@ -296,5 +279,5 @@ def _fail(prog: str, e: BaseException, status: int) -> int:
     return status
 
 
-__all__ = ["UsageError", "Parser", "comments", "field_type", "convert", "add_fields", "given", "settings", "check_out",
+__all__ = ["UsageError", "Parser", "field_type", "convert", "add_fields", "given", "settings", "check_out",
            "typed", "check_file_out", "usage", "nothing_to_resume", "use_cache", "add_cache", "command"]
