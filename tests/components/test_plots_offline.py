@@ -13,7 +13,7 @@ from tinyoraac.plots import close
 from tinyoraac.plots import offline as plots_offline
 from tinyoraac.training.evaluate import risk_histogram
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DATASETS = ["halfcheetah-medium", "halfcheetah-expert", "hopper-medium", "hopper-expert", "walker2d-medium",
             "walker2d-expert"]
 

@@ -218,7 +218,7 @@ def test_critic_probe_targets_match_the_exact_returns():
     import importlib.util
     from pathlib import Path
     from tinyoraac.experiments import car_exact
-    path = Path(__file__).parents[1] / "benchmarks" / "car_critic_probe.py"
+    path = Path(__file__).parents[2] / "benchmarks" / "car_critic_probe.py"
     spec = importlib.util.spec_from_file_location("car_critic_probe", path)
     probe = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(probe)
@@ -240,7 +240,7 @@ def test_bench_car_prints_a_row_per_agent():
     import subprocess
     import sys
     from pathlib import Path
-    path = Path(__file__).parents[1] / "benchmarks" / "bench_car.py"
+    path = Path(__file__).parents[2] / "benchmarks" / "bench_car.py"
     out = subprocess.run([sys.executable, str(path), "--quick"], capture_output=True, text=True, check=True).stdout
     rows = {line.split()[0]: [float(x) for x in line.split()[1:4]] for line in out.splitlines()
             if line.split() and line.split()[0] in ("raac", "d4pg", "wcpg")}

@@ -18,7 +18,7 @@ from tinyoraac.data.generate import QUICK_SIZE, dataset_path
 from tinyoraac.envs import car as car_env
 from tinyoraac.experiments.car import CarConfig
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 HEADING = "## The one-minute path"
 
 

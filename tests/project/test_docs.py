@@ -1,6 +1,6 @@
 """The README, the docs and the stored notebook outputs read the same on any machine: they name no file outside
 the repository, their links resolve, and a notebook's stored output holds no absolute path of the machine that
-ran it and no progress-bar residue. Fast: nothing is executed (tests/test_notebooks.py runs the notebooks)."""
+ran it and no progress-bar residue. Fast: nothing is executed (tests/end_to_end/test_notebooks.py runs the notebooks)."""
 import json
 import os
 import re
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 

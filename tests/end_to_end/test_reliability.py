@@ -7,8 +7,8 @@ Part 2 — divergence: a NaN or inf stops the run naming the network, the step a
 Part 3 — THE CATALOGUE of bad inputs (counted in docs/reliability.md): each case gets a clear error that names the
 problem, never a traceback from deep inside NumPy. Here: datasets, distortions, disks, and the ``offline`` and
 ``table`` commands; the other seven commands' wrong invocations are catalogued beside their command line, in
-``tests/test_cli_car.py`` (car, car_exact, owcpg, budget) and ``tests/test_cli_data.py`` (data, behavior,
-coursework), and the shared wrapper in ``tests/test_cli.py``.
+``tests/cli/test_cli_car.py`` (car, car_exact, owcpg, budget) and ``tests/cli/test_cli_data.py`` (data, behavior,
+coursework), and the shared wrapper in ``tests/cli/test_cli.py``.
 Part 4 — determinism across processes and across sweep worker counts.
 """
 import errno

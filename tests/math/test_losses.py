@@ -1,13 +1,12 @@
 """The three losses of Algorithm 1: finite-difference gradient checks, and float32 kept forward and backward."""
-import contextlib
-
 import autograd
 import numpy as np
 import pytest
-from autograd.core import VJPNode
 from autograd.test_util import check_grads
 
 from tinyoraac import actor, critic, nn, oraac, vae
+
+from conftest import assert_float32_throughout, trace_dtypes  # tests/conftest.py: the baselines' tests use them too
 
 B, N, NP, K, S, A = 4, 3, 5, 2, 3, 2
 LOW, HIGH = -np.ones(A), np.ones(A)
@@ -44,48 +43,6 @@ def _losses(dtype):
 def test_gradients_match_finite_differences(name):
     loss, params = _losses(np.float64)[name]
     check_grads(loss, modes=["rev"], order=1)(_f64(params))
-
-
-def _dtype(value):
-    """The dtype of an array or NumPy scalar; Python floats count as float64; containers are skipped."""
-    if isinstance(value, float):
-        return np.dtype(np.float64)
-    return getattr(value, "dtype", np.dtype(object))
-
-
-@contextlib.contextmanager
-def trace_dtypes():
-    """Record the dtype of every value autograd's tape holds: forward outputs and backward gradients."""
-    records, original = [], VJPNode.__init__
-
-    def init(self, value, fun, args, kwargs, parent_argnums, parents):
-        original(self, value, fun, args, kwargs, parent_argnums, parents)
-        name, vjp = getattr(fun, "__name__", str(fun)), self.vjp
-        records.append(("forward", name, _dtype(value)))
-
-        def recording_vjp(g):
-            grads = list(vjp(g))
-            records.extend(("backward", name, _dtype(x)) for x in grads)
-            return grads
-        self.vjp = recording_vjp
-
-    VJPNode.__init__ = init
-    try:
-        yield records
-    finally:
-        VJPNode.__init__ = original
-
-
-def assert_float32_throughout(loss, params, name: str, min_values: int) -> None:
-    """Every float the tape holds, forward and backward, is float32; so are the loss and its gradients.
-    ``min_values`` guards against a trace that saw (almost) nothing. Used by the baselines' tests too."""
-    with trace_dtypes() as records:
-        value, grads = autograd.value_and_grad(loss)(params)
-    floats = [r for r in records if np.issubdtype(r[2], np.floating)]
-    assert len(floats) > min_values and any(r[0] == "backward" for r in floats)
-    upcast = [r for r in floats if r[2] != np.float32]
-    assert not upcast, f"float64 inside the {name} loss: {upcast[:5]}"
-    assert np.asarray(value).dtype == np.float32 and all(g.dtype == np.float32 for _, g in nn.tree_leaves(grads))
 
 
 @pytest.mark.parametrize("name", ["critic", "vae", "actor", "raac actor"])

@@ -14,8 +14,7 @@ from tinyoraac.experiments import offline, owcpg
 from tinyoraac.lib.normal import normal_cdf, normal_ppf
 from tinyoraac.metrics import cvar
 
-from test_losses import assert_float32_throughout  # tests/ is on sys.path (pytest rootdir mode)
-from test_loop import tiny  # noqa: F401  (the loop tests' tiny dataset, a fixture)
+from conftest import assert_float32_throughout, tiny_dataset  # tests/conftest.py
 
 F = np.float32
 B, S, A = 4, 3, 2
@@ -59,6 +58,11 @@ def test_float32_is_kept_in_forward_and_backward(name):
 
 
 # ------------------------------------------------------------------------------------------ the offline loop
+@pytest.fixture(scope="module")
+def tiny():
+    return tiny_dataset(T=300, S=S, A=A)                                     # the loop tests' dataset
+
+
 def _cfg(**kw):
     return wcpg.Config.preset("cpu", "o-wcpg", critic_width=8, actor_hidden=(8,), vae_hidden=(8,), batch_size=16,
                               steps=20, eval_every=5, log_every=5, **kw)
@@ -69,7 +73,7 @@ def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
     assert params["vae"] and params["critic"].keys() == {"q", "m"}
 
 
-# determinism, resume, best-by-CVaR and divergence of the loop: tests/test_loop.py
+# determinism, resume, best-by-CVaR and divergence of the loop: tests/components/test_loop.py
 
 
 def test_offline_config_is_o_wcpg_with_the_runs_budget():

@@ -20,7 +20,7 @@ from tinyoraac import data  # noqa: E402
 from tinyoraac import table as command  # noqa: E402
 from tinyoraac.experiments import cluster, table  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BLAS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 # Two short runs (a few seconds each on one core), with a checkpoint every 50 of their 600 steps.
 TINY = dict(steps=600, eval_every=200, eval_episodes=1, final_episodes=2, data_size=2000,

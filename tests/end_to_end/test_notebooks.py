@@ -13,7 +13,7 @@ NOTEBOOKS = [
     "03_mujoco_expert.ipynb",
     "04_assignment_distortion.ipynb",
 ]
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.long(60)

@@ -12,7 +12,7 @@ from tinyoraac.baselines import bear
 from tinyoraac.experiments import offline
 from tinyoraac.utils import TinyOraacError
 
-from test_losses import assert_float32_throughout  # tests/ is on sys.path (pytest rootdir mode)
+from conftest import assert_float32_throughout  # tests/conftest.py
 
 F = np.float32
 B, N, S, A = 4, 3, 3, 2
@@ -192,7 +192,7 @@ def test_config_errors_and_the_per_task_kernel():
     assert hopper.gamma == 0.9 and hopper.n_critics == 3 and hopper.steps == offline.BUDGETS["cpu"]["steps"]  # the CPU budget
 
 
-# determinism, resume, best-by-CVaR and divergence of the loop: tests/test_loop.py
+# determinism, resume, best-by-CVaR and divergence of the loop: tests/components/test_loop.py
 
 
 # ------------------------------------------------------------------------------------------ a short offline run

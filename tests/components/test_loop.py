@@ -10,7 +10,8 @@ from tinyoraac import nn, oraac
 from tinyoraac.baselines import bear, wcpg
 from tinyoraac.utils import DivergenceError
 
-F = np.float32
+from conftest import tiny_dataset  # tests/conftest.py
+
 S, A = 3, 2
 LOOP = dict(steps=20, eval_every=5, log_every=5)
 AGENTS = {  # name -> (train function, tiny config factory)
@@ -25,11 +26,7 @@ AGENTS = {  # name -> (train function, tiny config factory)
 
 @pytest.fixture(scope="module")
 def tiny():
-    rng = np.random.default_rng(0)
-    T = 300
-    return {"observations": rng.normal(size=(T, S)).astype(F), "actions": rng.uniform(-1, 1, (T, A)).astype(F),
-            "rewards": rng.normal(size=T).astype(F), "next_observations": rng.normal(size=(T, S)).astype(F),
-            "terminals": rng.random(T) < 0.05}
+    return tiny_dataset(T=300, S=S, A=A)
 
 
 @pytest.mark.parametrize("agent", sorted(AGENTS))

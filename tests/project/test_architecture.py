@@ -1,7 +1,7 @@
 """The package's shape (docs/architecture.md): imports run down the layers only, with no circle; speed tricks and
 process-wide settings stay at the edges; every file is read in one sitting (at most 400 lines).
 
-    python tests/test_architecture.py        # prints the import graph, layer by layer
+    python tests/project/test_architecture.py        # prints the import graph, layer by layer
 """
 import ast
 import json
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1] / "tinyoraac"
+ROOT = Path(__file__).resolve().parents[2] / "tinyoraac"
 
 # Every module of the package in its layer; an import may go to the same layer or below, never up.
 LAYERS = {
@@ -68,7 +68,7 @@ def layer_of(name: str) -> int:
     for layer, names in LAYERS.items():
         if name in names or name.startswith("tinyoraac.coursework.") and "tinyoraac.coursework" in names:
             return layer
-    raise KeyError(f"{name} has no layer: add it to LAYERS in tests/test_architecture.py")
+    raise KeyError(f"{name} has no layer: add it to LAYERS in tests/project/test_architecture.py")
 
 
 def imports(name: str, path: Path, mods: dict) -> set:
@@ -172,7 +172,7 @@ def _old(module: str) -> bool:
 def _user_sources():
     """(name, Python source) of the package, the tests, the benchmarks and the notebooks' code cells."""
     repo = ROOT.parent
-    files = [*ROOT.rglob("*.py"), *(repo / "tests").glob("*.py"), *(repo / "notebooks").glob("*.py"),
+    files = [*ROOT.rglob("*.py"), *(repo / "tests").rglob("*.py"), *(repo / "notebooks").glob("*.py"),
              *(p for p in (repo / "benchmarks").glob("*.py") if p.name != "fingerprints.py")]
     for p in sorted(files):
         yield str(p.relative_to(repo)), p.read_text()

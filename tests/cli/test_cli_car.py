@@ -19,7 +19,7 @@ from tinyoraac import owcpg as owcpg_cli
 from tinyoraac.experiments import budget as budget_exp
 from tinyoraac.experiments import car as car_exp
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 COMMANDS = {"car": car_cli, "car_exact": car_exact_cli, "owcpg": owcpg_cli, "budget": budget_cli}
 
 
