@@ -23,8 +23,8 @@ def test_unknown_algorithm_lists_the_valid_ones():
 def test_the_loop_takes_the_agent_it_is_given_and_its_config():
     cfg = online.OnlineConfig(algo="wcpg", env_steps=100, warmup=99)
     with pytest.raises(TinyOraacError, match="O-RAAC takes a tinyoraac.oraac.Config, got a tinyoraac.baselines.wcpg"):
-        online.Run(oraac.AGENT, car.agent_config(cfg), cfg, car_env.make, progress=False)
-    run = online.Run(*car.agent_of(cfg), cfg, car_env.make, progress=False)
+        online.Run(oraac.AGENT, car.agent_config(cfg), cfg, car_env.make)
+    run = online.Run(*car.agent_of(cfg), cfg, car_env.make)
     assert run.agent is wcpg.AGENT and isinstance(run.state.config, wcpg.Config) and run.state.config.alpha == 0.1
 
 

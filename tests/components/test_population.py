@@ -123,20 +123,21 @@ def test_ctrl_c_stops_all_runs_at_one_step_and_they_resume_exactly(tmp_path, mon
     cfgs = _configs("raac")
     full = _train_population(cfgs)
     dirs = [tmp_path / f"seed{c.seed}" for c in cfgs]
-    real_save, saves = checkpoint.save_online, []
+    real_save, saves = checkpoint.save_raw, []
 
     def save_then_ctrl_c(*args):
         real_save(*args)
         saves.append(1)
-        if len(saves) == 3:                   # Ctrl-C in the middle of the second round of checkpoints
+        if len(saves) == 3:                   # Ctrl-C in the middle of the second round (step 1100, 200 updates)
             os.kill(os.getpid(), signal.SIGINT)
-    monkeypatch.setattr(checkpoint, "save_online", save_then_ctrl_c)
-    with pytest.raises(TrainingInterrupted, match="interrupted at step"):
-        _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=500)
-    monkeypatch.setattr(checkpoint, "save_online", real_save)
+    monkeypatch.setattr(checkpoint, "save_raw", save_then_ctrl_c)
+    with pytest.raises(TrainingInterrupted, match="interrupted at step 1100"):
+        _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=550)
+    monkeypatch.setattr(checkpoint, "save_raw", real_save)
+    assert len(saves) == 4                                                    # the round's other run, then stop
     steps = [checkpoint.load_raw(d)[1]["step"] for d in dirs]
     assert steps[0] == steps[1] and 0 < steps[0] < 600                        # both saved at the same update
-    resumed = _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=500, resume=True)
+    resumed = _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=550, resume=True)
     for c, a, b in zip(cfgs, full, resumed):
         _assert_same_run(a, b, f"seed {c.seed}")
 
