@@ -88,3 +88,15 @@ def assert_float32_throughout(loss, params, name: str, min_values: int) -> None:
     upcast = [r for r in floats if r[2] != np.float32]
     assert not upcast, f"float64 inside the {name} loss: {upcast[:5]}"
     assert np.asarray(value).dtype == np.float32 and all(g.dtype == np.float32 for _, g in nn.tree_leaves(grads))
+
+
+def sweep_of(**kw) -> dict:
+    """``table.make_jobs``'s ``template`` and ``settings`` from one flat dict of run fields and agent settings (the
+    tests' shorthand): ``make_jobs(..., **sweep_of(steps=20, data_size=2000, agent={"batch_size": 16}))``."""
+    import dataclasses
+
+    from tinyoraac.experiments import offline
+    run_fields = {f.name for f in dataclasses.fields(offline.OfflineConfig)} - {"settings", "agent"}
+    settings = dict(kw.pop("agent", {}))
+    settings.update({k: v for k, v in kw.items() if k not in run_fields})
+    return dict(template=offline.OfflineConfig(**{k: v for k, v in kw.items() if k in run_fields}), settings=settings)

@@ -1,34 +1,35 @@
-"""lib/cli.py, the one command-line language: options from a config's fields and comments, ``--set`` converted
+"""lib/cli.py, the one command-line language: options from a config's fields and their help lines, ``--set`` converted
 by field type, output checks, the error wrapper (exit 2 usage, 1 runtime, 130 Ctrl-C), files others can read."""
 import concurrent.futures as cf
 import multiprocessing
 import os
 import stat
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import pytest
 
-from tinyoraac.lib import cli
+from tinyoraac.lib import cli, fields
+from tinyoraac.lib.fields import setting
 from tinyoraac.utils import DivergenceError, TinyOraacError, TrainingInterrupted, write_json
 
 
 @dataclass
 class Toy:
     """A config as the package writes them."""
-    steps: int = 100                       # gradient steps
-    rate: float = 0.5                      # a rate in (0, 1]
-    name: str = "cvar:0.1"                 # a spec
-    hidden: tuple = (64, 64)               # hidden layers
-    levels: tuple[float, ...] = ()         # λ values
-    width: int | None = None               # a width (None: the default one)
-    fast: bool = False                     # go fast
-    extra: dict = field(default_factory=dict)  # overrides
+    steps: int = setting(100, "gradient steps")
+    rate: float = setting(0.5, "a rate in (0, 1]")
+    name: str = setting("cvar:0.1", "a spec")
+    hidden: tuple = setting((64, 64), "hidden layers")
+    levels: tuple[float, ...] = setting((), "λ values")
+    width: int | None = setting(None, "a width (None: the default one)")
+    fast: bool = setting(False, "go fast")
+    extra: dict = setting(help="overrides", factory=dict)
 
 
-def test_comments_are_the_help_of_every_field():
-    assert cli.comments(Toy) == {"steps": "gradient steps", "rate": "a rate in (0, 1]", "name": "a spec",
-                                 "hidden": "hidden layers", "levels": "λ values",
-                                 "width": "a width (None: the default one)", "fast": "go fast", "extra": "overrides"}
+def test_the_fields_help_lines_are_the_help_of_every_option():
+    assert fields.help_of(Toy) == {"steps": "gradient steps", "rate": "a rate in (0, 1]", "name": "a spec",
+                                   "hidden": "hidden layers", "levels": "λ values",
+                                   "width": "a width (None: the default one)", "fast": "go fast", "extra": "overrides"}
 
 
 def _parser(**kw):

@@ -13,8 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from tinyoraac import oraac
+from tinyoraac.agent import AgentConfig
 from tinyoraac.experiments import offline, table
 from tinyoraac.lib import cli
+
+from conftest import sweep_of  # tests/conftest.py
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "TINYORAAC_QUIET": "1"}
 METRICS = {"cvar_0.1": 1.0, "mean": 2.0, "duration": 3.0}
@@ -58,11 +62,12 @@ def test_a_command_piped_into_head_ends_quietly(module, argv, tmp_path):
 
 # ------------------------------------------------------------------------------------------ table --report-only
 def _finished(out: Path, row="Behavior", seeds=(0,), **settings) -> list:
-    """Finished runs of ``row`` in ``out`` as a sweep with ``settings`` would leave them (no agent: no checkpoint)."""
-    jobs = table.make_jobs(["hopper-medium"], [row], list(seeds), out, **settings)
+    """Finished runs of ``row`` in ``out`` as a sweep with ``settings`` would leave them (results.json only: an
+    agent's run is taken as checkpointed by the tests that monkeypatch ``table.resumes_at``)."""
+    jobs = table.make_jobs(["hopper-medium"], [row], list(seeds), out, **sweep_of(**settings))
     for _, cfg, folder in jobs:
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": METRICS,
+        (folder / "results.json").write_text(json.dumps({"config": cfg.to_dict(), "selected": METRICS,
                                                          "final": METRICS}))
     return jobs
 
@@ -80,26 +85,27 @@ def test_a_report_of_nothing_is_an_error_that_writes_nothing(tmp_path, capsys):
     assert list(empty.iterdir()) == [] and not (tmp_path / "missing").exists()
 
 
-def test_runs_made_with_other_options_are_named_with_the_command_that_reports_them(tmp_path, capsys):
+def test_runs_made_with_other_options_are_named_with_the_command_that_reports_them(tmp_path, capsys, monkeypatch):
     from tinyoraac import table as table_cli
-    old = _finished(tmp_path, seeds=(0, 1), steps=20, final_episodes=5)      # made with --steps 20 --final-episodes 5
-    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "Behavior", "--seeds", "0",
+    monkeypatch.setattr(table, "resumes_at", lambda folder, cfg: 0)       # the VAE runs' checkpoints: taken as there
+    old = _finished(tmp_path, "VAE", seeds=(0, 1), steps=20, final_episodes=5)   # --steps 20 --final-episodes 5
+    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "VAE", "--seeds", "0",
             "1", "--out", str(tmp_path)]
     assert table_cli.main(base) == 2                                 # none of today's: nothing is written
     err = capsys.readouterr().err
-    command = (f"python -m tinyoraac.table --report-only --no-figures --datasets hopper-medium --rows Behavior "
-               f"--seeds 0 1 --steps 20 --final-episodes 5 --out {tmp_path}")
-    assert "but 2 finished run(s) there were made otherwise: 2 were made with other options (--steps 20 " \
-           f"--final-episodes 5): {old[0][2]}, {old[1][2]}; `{command}` reports them" in err, err
+    command = (f"python -m tinyoraac.table --report-only --no-figures --datasets hopper-medium --rows VAE "
+               f"--seeds 0 1 --final-episodes 5 --steps 20 --out {tmp_path}")
+    assert "but 2 finished run(s) there were made otherwise: 2 were made with other options (--final-episodes 5 " \
+           f"--steps 20): {old[0][2]}, {old[1][2]}; `{command}` reports them" in err, err
     assert "without --report-only" not in err and "make them again" not in err
     assert not (tmp_path / "table.md").exists()
     assert table_cli.main(command.split()[3:]) == 0                  # the suggested command reports them
-    assert "| Behavior | 2 |" in capsys.readouterr().out
-    _finished(tmp_path, seeds=(1,))                                  # seed 1 made again with today's settings
+    assert "| VAE | 2 |" in capsys.readouterr().out
+    _finished(tmp_path, "VAE", seeds=(1,))                           # seed 1 made again with today's settings
     assert table_cli.main(base) == 0
     out = capsys.readouterr().out
-    assert "| Behavior | 1 |" in out and "note: 1 finished run(s) in" in out and "are not in this report: 1 was " \
-        f"made with other options (--steps 20 --final-episodes 5): {old[0][2]};" in out
+    assert "| VAE | 1 |" in out and "note: 1 finished run(s) in" in out and "are not in this report: 1 was " \
+        f"made with other options (--final-episodes 5 --steps 20): {old[0][2]};" in out
     assert "without --report-only" not in out
 
 
@@ -109,17 +115,18 @@ def test_runs_made_before_a_default_changed_are_named_with_what_reproduces_them(
     import dataclasses
     from tinyoraac import table as table_cli
     from tinyoraac.envs import mujoco
-    steps = offline.BUDGETS["cpu"]["steps"]
-    old = _finished(tmp_path, seeds=(0, 1, 2))
-    monkeypatch.setitem(offline.BUDGETS, "cpu", {**offline.BUDGETS["cpu"], "steps": steps + 1})   # a new default
-    _finished(tmp_path, seeds=(0,))                                  # seed 0 made again with today's
-    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "Behavior", "--seeds", "0",
+    monkeypatch.setattr(table, "resumes_at", lambda folder, cfg: 0)       # the VAE runs' checkpoints: taken as there
+    steps = oraac.Config.preset("cpu").steps
+    old = _finished(tmp_path, "VAE", seeds=(0, 1, 2))
+    monkeypatch.setitem(AgentConfig.PRESETS, "cpu", {**AgentConfig.PRESETS["cpu"], "steps": steps + 1})  # a new default
+    _finished(tmp_path, "VAE", seeds=(0,))                           # seed 0 made again with today's
+    base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "VAE", "--seeds", "0",
             "1", "2", "--out", str(tmp_path)]
     assert table_cli.main(base) == 0
     out = capsys.readouterr().out
-    assert "| Behavior | 1 |" in out and f"2 were made with other options (--steps {steps}): {old[1][2]}, " \
+    assert "| VAE | 1 |" in out and f"2 were made with other options (--steps {steps}): {old[1][2]}, " \
         f"{old[2][2]}; `python -m tinyoraac.table --report-only --no-figures --datasets hopper-medium --rows " \
-        f"Behavior --seeds 0 1 2 --steps {steps} --out {tmp_path}` reports them" in out, out
+        f"VAE --seeds 0 1 2 --steps {steps} --out {tmp_path}` reports them" in out, out
     spec = mujoco.DATASETS["hopper-medium"]                          # redesigned: no option brings the old back
     monkeypatch.setitem(mujoco.DATASETS, "hopper-medium",
                         dataclasses.replace(spec, risk=dataclasses.replace(spec.risk, penalty=spec.risk.penalty + 1)))
@@ -150,8 +157,8 @@ def _finished_run(folder: Path) -> dict:
     """A finished run of the default settings in ``folder``: run.json, results.json, final.npz (its files)."""
     cfg = offline.OfflineConfig()
     folder.mkdir(parents=True)
-    (folder / "run.json").write_text(json.dumps(cfg.resolved()))
-    (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": {**METRICS, "step": 9},
+    (folder / "run.json").write_text(json.dumps(cfg.to_dict()))
+    (folder / "results.json").write_text(json.dumps({"config": cfg.to_dict(), "selected": {**METRICS, "step": 9},
                                                      "final": METRICS}))
     (folder / "final.npz").write_bytes(b"the parameters")
     return {p.name: p.read_bytes() for p in folder.iterdir()}

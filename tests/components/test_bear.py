@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from autograd.test_util import check_grads
 
-from tinyoraac import data, nn
+from tinyoraac import data, nn, oraac
 from tinyoraac.baselines import bear
 from tinyoraac.experiments import offline
 from tinyoraac.utils import TinyOraacError
@@ -185,11 +185,11 @@ def test_config_errors_and_the_per_task_kernel():
         bear.Config(kernel="rbf")
     with pytest.raises(TinyOraacError, match="q_reduce"):
         bear.Config(q_reduce="max")
-    walker = offline.OfflineConfig(dataset="walker2d-medium", algo="bear").agent_config()
-    hopper = offline.OfflineConfig(dataset="hopper-medium", algo="bear", agent={"n_critics": 3}).agent_config()
+    walker = offline.OfflineConfig(dataset="walker2d-medium", algo="bear").agent
+    hopper = offline.OfflineConfig(dataset="hopper-medium", algo="bear", settings={"n_critics": 3}).agent
     assert (walker.kernel, walker.mmd_sigma) == ("gaussian", 20.0)
     assert (hopper.kernel, hopper.mmd_sigma) == ("laplacian", 10.0)
-    assert hopper.gamma == 0.9 and hopper.n_critics == 3 and hopper.steps == offline.BUDGETS["cpu"]["steps"]  # the CPU budget
+    assert hopper.gamma == 0.9 and hopper.n_critics == 3 and hopper.steps == oraac.Config.preset("cpu").steps  # the CPU budget
 
 
 # determinism, resume, best-by-CVaR and divergence of the loop: tests/components/test_loop.py
@@ -199,10 +199,8 @@ def test_config_errors_and_the_per_task_kernel():
 @pytest.mark.long(40)
 def test_short_offline_run_beats_a_uniform_random_policy():
     ds = data.make("hopper-medium", size=20_000, seed=0, verbose=False)
-    cfg = offline.OfflineConfig(dataset="hopper-medium", algo="bear", steps=800, eval_every=200, eval_episodes=10,
-                                final_episodes=30, agent=dict(batch_size=128, critic_hidden=(64, 64),
-                                                              actor_hidden=(64, 64), vae_hidden=(64, 64),
-                                                              warmstart_steps=160))
+    cfg = offline.OfflineConfig(dataset="hopper-medium", algo="bear", eval_episodes=10, final_episodes=30,
+                                settings={"steps": 800, "eval_every": 200, "batch_size": 128, "critic_hidden": (64, 64), "actor_hidden": (64, 64), "vae_hidden": (64, 64), "warmstart_steps": 160})
     res = offline.run(cfg, None, dataset=ds)
     rng = np.random.default_rng(0)
     rand = offline.evaluate_policy("hopper-medium", lambda s: rng.uniform(-1, 1, (len(s), 3)), 30, offline.FINAL_SEED)

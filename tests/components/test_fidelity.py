@@ -99,8 +99,8 @@ def test_a_critic_with_the_tail_captures_the_gap_and_a_flat_one_does_not(small_c
 @pytest.mark.long(20)
 def test_the_command_checks_a_run_and_refuses_what_it_cannot_check(small_cheetah, tmp_path, capsys):
     run = tmp_path / "run"
-    cfg = offline.OfflineConfig(dataset=DATASET, steps=20, eval_every=10, eval_episodes=2, final_episodes=2,
-                                data_size=20_000, agent=dict(batch_size=64))
+    cfg = offline.OfflineConfig(dataset=DATASET, eval_episodes=2, final_episodes=2, data_size=20_000,
+                                settings={"steps": 20, "eval_every": 10, "batch_size": 64})
     offline.run(cfg, run, dataset=small_cheetah)
     assert command.main([str(tmp_path / "nothing")]) == 2
     assert "not an offline run folder" in capsys.readouterr().err

@@ -3,11 +3,14 @@
 Same seed → same parameters, another seed → others; the best checkpoint is the best CVaR_0.1; a run that
 crashes and is resumed from its checkpoint ends with the uninterrupted run's parameters; divergence is reported.
 """
+import functools
+
 import numpy as np
 import pytest
 
 from tinyoraac import nn, oraac
 from tinyoraac.baselines import bear, wcpg
+from tinyoraac.training import loop
 from tinyoraac.utils import DivergenceError
 
 from conftest import tiny_dataset  # tests/conftest.py
@@ -15,12 +18,14 @@ from conftest import tiny_dataset  # tests/conftest.py
 S, A = 3, 2
 LOOP = dict(steps=20, eval_every=5, log_every=5)
 AGENTS = {  # name -> (train function, tiny config factory)
-    "oraac": (oraac.train, lambda **kw: oraac.Config(critic_width=8, actor_hidden=(8,), vae_hidden=(8,),
-                                                     batch_size=16, **LOOP, **kw)),
-    "o-wcpg": (wcpg.train, lambda **kw: wcpg.Config.preset("cpu", "o-wcpg", critic_width=8, actor_hidden=(8,),
-                                                             vae_hidden=(8,), batch_size=16, **LOOP, **kw)),
-    "bear": (bear.train, lambda **kw: bear.Config(critic_hidden=(8,), actor_hidden=(8,), vae_hidden=(8,),
-                                                  batch_size=16, warmstart_steps=5, **LOOP, **kw)),
+    "oraac": (functools.partial(loop.train, oraac.AGENT),
+              lambda **kw: oraac.Config(critic_width=8, actor_hidden=(8,), vae_hidden=(8,), batch_size=16, **LOOP, **kw)),
+    "o-wcpg": (functools.partial(loop.train, wcpg.AGENT),
+               lambda **kw: wcpg.Config(use_vae=True, critic_width=8, actor_hidden=(8,), vae_hidden=(8,), batch_size=16,
+                                        **LOOP, **kw)),
+    "bear": (functools.partial(loop.train, bear.AGENT),
+             lambda **kw: bear.Config(critic_hidden=(8,), actor_hidden=(8,), vae_hidden=(8,), batch_size=16,
+                                      warmstart_steps=5, **LOOP, **kw)),
 }
 
 

@@ -5,6 +5,7 @@ import pytest
 from tinyoraac import nn, oraac
 from tinyoraac.lib.normal import normal_ppf
 from tinyoraac.utils import TinyOraacError
+from tinyoraac.training import loop
 
 TINY = dict(critic_width=16, actor_hidden=(16,), vae_hidden=(16,), batch_size=32, log_every=5)
 
@@ -37,7 +38,7 @@ def trained():
     data = risky_bandit()
     cfg = dict(steps=1500, lam=1.0, critic_width=32, actor_hidden=(32, 32), vae_hidden=(32, 32), batch_size=64,
                lr_actor=1e-3, seed=0, log_every=500)
-    return {algo: oraac.train(oraac.Config.preset("cpu", algo, **cfg), data, progress=False)
+    return {algo: loop.train(oraac.AGENT, oraac.Config.preset("cpu", algo, **cfg), data, progress=False)
             for algo in ("oraac", "o-d4pg")}
 
 
@@ -63,7 +64,7 @@ def test_history_records_losses_that_fall(trained):
 
 
 def _train(seed, steps=10, **kw):
-    return oraac.train(oraac.Config(seed=seed, steps=steps, **{**TINY, **kw}), risky_bandit(T=300), progress=False)
+    return loop.train(oraac.AGENT, oraac.Config(seed=seed, steps=steps, **{**TINY, **kw}), risky_bandit(T=300), progress=False)
 
 
 def test_same_seed_same_parameters_after_k_updates():
@@ -78,7 +79,7 @@ def test_same_seed_same_parameters_after_k_updates():
 def test_each_variant_trains_only_its_networks(algo, networks):
     cfg = oraac.Config.preset("cpu", algo, steps=5, **{**TINY, "log_every": 1})
     before = oraac.init(cfg, 2, 1, -1, 1, np.random.default_rng(cfg.seed))
-    state = oraac.train(cfg, risky_bandit(T=300), progress=False)["state"]
+    state = loop.train(oraac.AGENT, cfg, risky_bandit(T=300), progress=False)["state"]
     changed = {k for k in state.params if state.params[k] and
                any(not np.array_equal(x, y) for (_, x), (_, y) in zip(nn.tree_leaves(state.params[k]),
                                                                      nn.tree_leaves(before.params[k])))}
@@ -126,7 +127,7 @@ def test_actor_every_k_steps_the_actor_and_its_target_on_every_kth_update_only(m
 
 def test_actions_respect_asymmetric_bounds():
     cfg = oraac.Config(steps=3, **TINY)
-    state = oraac.train(cfg, {**risky_bandit(T=300), "actions": np.full((300, 1), 0.4, "f4")}, low=0.0, high=0.5,
+    state = loop.train(oraac.AGENT, cfg, {**risky_bandit(T=300), "actions": np.full((300, 1), 0.4, "f4")}, low=0.0, high=0.5,
                         progress=False)["state"]
     a = oraac.act(state, np.random.default_rng(0).normal(size=(50, 2)) * 10)
     assert np.all(a >= 0.0) and np.all(a <= 0.5)
@@ -170,18 +171,18 @@ def test_layer_sizes_that_are_allowed_stay_allowed():
 
 def test_a_batch_larger_than_the_dataset_is_refused():
     with pytest.raises(TinyOraacError, match="larger than the dataset"):
-        oraac.train(oraac.Config(batch_size=512), risky_bandit(T=100), progress=False)
+        loop.train(oraac.AGENT, oraac.Config(batch_size=512), risky_bandit(T=100), progress=False)
 
 
 def test_evaluation_keeps_the_best_checkpoint():
     scores = iter([1.0, 5.0, 2.0])
-    hist = oraac.train(oraac.Config(steps=6, eval_every=2, **TINY), risky_bandit(T=300),
+    hist = loop.train(oraac.AGENT, oraac.Config(steps=6, eval_every=2, **TINY), risky_bandit(T=300),
                        evaluate=lambda act: {"cvar_0.1": next(scores), "mean": 0.0}, progress=False)
     assert [e["step"] for e in hist["evals"]] == [2, 4, 6]
     assert hist["best"]["step"] == 4 and hist["best"]["metrics"]["cvar_0.1"] == 5.0
     # eval_start: no evaluation, so no selected checkpoint, until after that step
     scores = iter([1.0, 5.0, 2.0])
-    hist = oraac.train(oraac.Config(steps=10, eval_every=2, eval_start=4, **TINY), risky_bandit(T=300),
+    hist = loop.train(oraac.AGENT, oraac.Config(steps=10, eval_every=2, eval_start=4, **TINY), risky_bandit(T=300),
                        evaluate=lambda act: {"cvar_0.1": next(scores), "mean": 0.0}, progress=False)
     assert [e["step"] for e in hist["evals"]] == [6, 8, 10] and hist["best"]["step"] == 8
 
@@ -224,7 +225,7 @@ def test_o_raac_and_o_d4pg_are_one_run_through_the_critic_first_phase():
 
     def state_after(algo, k):
         cfg = oraac.Config.preset("cpu", algo, **{**TINY, "critic_first": 8, "steps": k, "eval_every": 0})
-        return oraac.train(cfg, data, progress=False)["state"]
+        return loop.train(oraac.AGENT, cfg, data, progress=False)["state"]
 
     from tinyoraac.training import checkpoint
     for k, same in ((8, True), (9, False)):

@@ -182,7 +182,7 @@ def test_write_figures_names_and_separates_the_lambda_rows(tmp_path, monkeypatch
     runs = fake_runs()["hopper-medium"]
     for row, cfg, folder in jobs:
         folder.mkdir(parents=True, exist_ok=True)
-        res = dict(runs[row][cfg.seed], selected={"cvar_0.1": 10.0 * (row == "O-D4PG") + cfg.lam, "mean": 0.0})
+        res = dict(runs[row][cfg.seed], selected={"cvar_0.1": 10.0 * (row == "O-D4PG") + cfg.agent.lam, "mean": 0.0})
         (folder / "results.json").write_text(json.dumps(res, default=lambda a: np.asarray(a).tolist()))
     paths = table.write_figures(jobs, tmp_path / "figs", prefix="offline_")
     assert [p.name for p in paths] == ["offline_learning_curves.png", "offline_lambda_ablation.png"]

@@ -2,6 +2,7 @@
 bit as their runs alone (parameters, targets, Adam moments, logs, evaluations, the selected checkpoint, checkpoint
 files, results.json), whatever their distortions, across Ctrl-C, resumption from any mix of checkpoints, and the
 divergence of one of them; the sweep trains a (dataset, row)'s seeds as one population by default."""
+import dataclasses
 import json
 import os
 import signal
@@ -15,6 +16,8 @@ from tinyoraac.experiments import offline, table
 from tinyoraac.lib.chunked_adam import ChunkedAdam
 from tinyoraac.training import checkpoint, loop, population, population_offline
 from tinyoraac.utils import DivergenceError, TrainingInterrupted
+
+from conftest import sweep_of  # tests/conftest.py
 
 F = np.float32
 S, A, T = 3, 2, 300
@@ -171,7 +174,7 @@ DROP = ("runtime_s", "population")
 def test_the_sweep_trains_a_rows_seeds_as_one_population_with_the_files_of_solo_runs(tmp_path, monkeypatch):
     ds = hopper_dataset()
     monkeypatch.setattr(offline.data, "load", lambda *a, **k: ds)
-    jobs = lambda out, seeds=3: table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "Behavior"], seeds, out, **SMALL)
+    jobs = lambda out, seeds=3: table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "Behavior"], seeds, out, **sweep_of(**SMALL))
     units = table.populations([(c, f, 1000) for _, c, f in jobs(tmp_path / "x")], workers=1)
     assert sorted(map(len, units)) == [1, 1, 1, 3]             # O-RAAC_0.1's seeds together, Behavior alone
     assert sorted(map(len, table.populations([(c, f, 1000) for _, c, f in jobs(tmp_path / "x")][:3], workers=2))) \
@@ -200,8 +203,9 @@ def test_the_sweep_trains_a_rows_seeds_as_one_population_with_the_files_of_solo_
 
 def test_run_population_writes_the_others_and_then_names_the_diverged_seed(tmp_path):
     ds = hopper_dataset()
-    ok = offline.OfflineConfig(dataset="hopper-medium", seed=0, **SMALL)
-    bad = offline.OfflineConfig(dataset="hopper-medium", seed=1, distortion=_always_nan, **SMALL)
+    run = lambda seed, **settings: dataclasses.replace(sweep_of(**SMALL)["template"], seed=seed, settings={
+        **sweep_of(**SMALL)["settings"], **settings})
+    ok, bad = run(0), run(1, distortion=_always_nan)
     with pytest.raises(DivergenceError, match=r"1 of 2 runs diverged.*O-RAAC\[_always_nan\] seed 1"):
         offline.run_population([ok, bad], [tmp_path / "a", tmp_path / "b"], dataset=ds)
     assert (tmp_path / "a" / "results.json").exists() and not (tmp_path / "b" / "results.json").exists()

@@ -72,10 +72,10 @@ def test_the_premise_a_runs_first_steps_do_not_depend_on_its_budget(tmp_path):
     from tinyoraac import data
     from tinyoraac.experiments import offline
     ds = data.make("hopper-medium", size=3_000, seed=0, verbose=False)
-    kw = dict(dataset="hopper-medium", eval_every=20, eval_episodes=2, final_episodes=2,
-              agent=dict(batch_size=32, vae_hidden=(16, 16), critic_width=16, actor_hidden=(16, 16)))
-    short = offline.run(offline.OfflineConfig(steps=40, **kw), tmp_path / "short", dataset=ds)
-    long = offline.run(offline.OfflineConfig(steps=80, **kw), tmp_path / "long", dataset=ds)
+    kw = dict(dataset="hopper-medium", eval_episodes=2, final_episodes=2)
+    agent = dict(eval_every=20, batch_size=32, vae_hidden=(16, 16), critic_width=16, actor_hidden=(16, 16))
+    short = offline.run(offline.OfflineConfig(**kw, settings={**agent, "steps": 40}), tmp_path / "short", dataset=ds)
+    long = offline.run(offline.OfflineConfig(**kw, settings={**agent, "steps": 80}), tmp_path / "long", dataset=ds)
     assert [e["step"] for e in long["evals"]] == [20, 40, 60, 80]
     assert long["evals"][:2] == short["evals"]                      # the same numbers, bit for bit
     assert budget.replay(long["evals"], 40)["selected"] == max(short["evals"], key=lambda e: e["cvar_0.1"])

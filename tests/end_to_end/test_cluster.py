@@ -20,6 +20,8 @@ from tinyoraac import data  # noqa: E402
 from tinyoraac import table as command  # noqa: E402
 from tinyoraac.experiments import cluster, table  # noqa: E402
 
+from conftest import sweep_of  # tests/conftest.py
+
 ROOT = Path(__file__).resolve().parents[2]
 BLAS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 # Two short runs (a few seconds each on one core), with a checkpoint every 50 of their 600 steps.
@@ -97,14 +99,14 @@ def test_a_worker_killed_mid_run_loses_nothing_and_the_results_are_the_local_one
     assert client.run(cluster.blas_threads)[addr_a] == 1   # B: the machine's default (2 threads on 2 cores)
     data.load("hopper-medium", size=TINY["data_size"], verbose=False)  # into the cache the workers read too
 
-    local = table.make_jobs(["hopper-medium"], ROWS, 1, tmp_path / "local", **TINY)
+    local = table.make_jobs(["hopper-medium"], ROWS, 1, tmp_path / "local", **sweep_of(**TINY))
     table.sweep(local, workers=2, checkpoint_every=50, log=lambda *_: None)   # the local pool: the reference
 
     out = tmp_path / "dask"
     cmd = [sys.executable, "-m", "tinyoraac.table", "--executor", "dask", "--address", address, "--out", str(out),
            *OPTIONS]
     sweep = subprocess.Popen(cmd, env=environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    folders = [folder for _, _, folder in table.make_jobs(["hopper-medium"], ROWS, 1, out, **TINY)]
+    folders = [folder for _, _, folder in table.make_jobs(["hopper-medium"], ROWS, 1, out, **sweep_of(**TINY))]
     try:
         deadline = time.monotonic() + 120
         # Both runs under way (each worker has one thread, so each is on its own worker): kill worker A.
@@ -130,7 +132,7 @@ def test_a_worker_killed_mid_run_loses_nothing_and_the_results_are_the_local_one
     assert list(client.run(cluster.blas_threads).values()) == [1]            # B pinned itself to one thread
 
     lines = []                                                                # again: everything is done
-    table.sweep(table.make_jobs(["hopper-medium"], ROWS, 1, out, **TINY), executor=cluster.DaskExecutor(client),
+    table.sweep(table.make_jobs(["hopper-medium"], ROWS, 1, out, **sweep_of(**TINY)), executor=cluster.DaskExecutor(client),
                 log=lines.append)
     assert lines == [f"2 runs: 2 already done, 0 to run on the Dask cluster at {address} (1 workers now)"]
 

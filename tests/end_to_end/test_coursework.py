@@ -15,7 +15,7 @@ from tinyoraac import coursework, distortions
 from tinyoraac.experiments import table
 from tinyoraac.coursework import bandit, design, grader, solution
 
-from conftest import full_size
+from conftest import full_size, sweep_of
 
 ENV = {**os.environ, "TINYORAAC_QUIET": "1", "OPENBLAS_NUM_THREADS": "1"}
 CVAR = "def cvar(u, alpha=0.1):\n    return alpha * np.asarray(u, dtype=np.float64)\n"
@@ -267,7 +267,7 @@ def test_offline_cli_uses_a_distortion_given_by_path(tmp_path):
                          timeout=300)
     assert out.returncode == 0, out.stderr
     res = json.loads((tmp_path / "run" / "results.json").read_text())
-    assert res["config"]["distortion"] == spec and res["label"] == f"O-RAAC[{spec}]"
+    assert res["config"]["agent"]["distortion"] == spec and res["label"] == f"O-RAAC[{spec}]"
     assert calls(tmp_path).count("(32, 8) 0.1") == 10            # one actor step per gradient step
 
 
@@ -292,13 +292,14 @@ def test_table_rows_take_a_distortion_given_by_path(tmp_path):
     spec = f"{write(tmp_path, 'mine.py', COUNTING)}:beta:alpha=0.3"
     table.add_row("Mine", algo="oraac", distortion=spec)
     try:
-        jobs = table.make_jobs(["hopper-medium"], ["Mine"], 1, tmp_path / "t", steps=5, eval_every=5, data_size=2000,
-                               eval_episodes=1, final_episodes=1, agent={"batch_size": 32, "vae_hidden": (16, 16)})
+        jobs = table.make_jobs(["hopper-medium"], ["Mine"], 1, tmp_path / "t", **sweep_of(
+            steps=5, eval_every=5, data_size=2000, eval_episodes=1, final_episodes=1,
+            agent={"batch_size": 32, "vae_hidden": (16, 16)}))
         table.sweep(jobs, workers=1, log=lambda *_: None)
     finally:
         del table.ROWS["Mine"]
     res = json.loads((jobs[0][2] / "results.json").read_text())
-    assert res["config"]["distortion"] == spec and calls(tmp_path).count("(32, 8) 0.3") == 5
+    assert res["config"]["agent"]["distortion"] == spec and calls(tmp_path).count("(32, 8) 0.3") == 5
 
 
 def test_table_cli_accepts_a_distortion(tmp_path):
@@ -309,7 +310,7 @@ def test_table_cli_accepts_a_distortion(tmp_path):
     path = write(tmp_path, "mine.py", "def beta(u, alpha=0.3):\n    return alpha * np.asarray(u)\n")
     rows = table.distortion_rows([f"{path}:beta"])
     jobs = table.make_jobs(["hopper-medium"], rows, 1, tmp_path / "sweep")
-    assert [str(cfg.distortion) for _, cfg, _ in jobs] == [f"{path}:beta"]
+    assert [str(cfg.agent.distortion) for _, cfg, _ in jobs] == [f"{path}:beta"]
     bad = subprocess.run([sys.executable, "-m", "tinyoraac.table", "--distortion", "cvar:2", "--report-only"],
                          capture_output=True, text=True, env=ENV, timeout=60)
     assert bad.returncode != 0 and "alpha must be in" in bad.stderr and "Traceback" not in bad.stderr

@@ -9,11 +9,14 @@ import numpy as np
 import pytest
 
 from tinyoraac import data
+from tinyoraac.agent import AgentConfig
 from tinyoraac.experiments import offline, table
 from tinyoraac.training import checkpoint, evaluate
 from tinyoraac.envs.mujoco import make_env
 from tinyoraac.metrics import cvar
 from tinyoraac.utils import TinyOraacError
+
+from conftest import sweep_of  # tests/conftest.py
 
 # ------------------------------------------------------------------------------------------ the CVaR metric
 @pytest.mark.parametrize("returns, alpha, expected", [
@@ -56,15 +59,15 @@ def small_hopper():
 @pytest.mark.long(50)
 def test_short_offline_run_beats_the_behaviour_cvar(small_hopper, tmp_path):
     behaviour = cvar(data.episode_returns(small_hopper), 0.1)
-    cfg = offline.OfflineConfig(dataset="hopper-medium", steps=1500, eval_every=300, eval_episodes=10,
-                                final_episodes=30, agent=dict(batch_size=128, vae_hidden=(64, 64)))
+    cfg = offline.OfflineConfig(dataset="hopper-medium", eval_episodes=10, final_episodes=30,
+                                settings={"steps": 1500, "eval_every": 300, "batch_size": 128, "vae_hidden": (64, 64)})
     res = offline.run(cfg, tmp_path, dataset=small_hopper)
     assert res["selected"]["cvar_0.1"] > behaviour + 50, (res["selected"], behaviour)
     assert [e["step"] for e in res["evals"]] == [300, 600, 900, 1200, 1500]
     best = max(res["evals"], key=lambda e: e["cvar_0.1"])["step"]
     assert res["selected"]["step"] == best                                   # selection by CVaR_0.1
     saved = json.loads((tmp_path / "results.json").read_text())
-    assert saved["label"] == "O-RAAC_0.1" and saved["config"]["steps"] == 1500
+    assert saved["label"] == "O-RAAC_0.1" and saved["config"]["agent"]["steps"] == 1500
     assert (tmp_path / "selected.npz").exists() and (tmp_path / "final.npz").exists()
     for key in ("cvar_0.1", "mean", "duration", "risky_steps", "risky_fraction"):
         assert np.isfinite(saved["selected"][key]) and np.isfinite(saved["final"][key])
@@ -78,28 +81,28 @@ def test_offline_config_errors_list_the_valid_names():
 
 
 def test_labels_follow_table_1():
-    mk = lambda **kw: offline.label(offline.OfflineConfig(**kw))
+    mk = lambda algo="oraac", **settings: offline.OfflineConfig(algo=algo, settings=settings).label
     assert mk(distortion="cvar:0.1") == "O-RAAC_0.1" and mk(distortion="cpw:0.71") == "O-RAAC_CPW"
     assert mk(algo="o-d4pg") == "O-D4PG" and mk(distortion="wang:-0.75") == "O-RAAC[wang:-0.75]"
 
 
 def test_raac_and_o_d4pg_configs():
-    raac = offline.OfflineConfig(algo="raac").agent_config()
+    raac = offline.OfflineConfig(algo="raac").agent
     assert raac.use_vae is False and raac.lam == 1.0 and raac.distortion.spec == "cvar:0.1"
-    assert offline.OfflineConfig(algo="o-d4pg").agent_config().distortion.spec == "neutral"
-    assert offline.OfflineConfig(dataset="halfcheetah-medium-paper").agent_config().lam == 0.5   # the paper's λ
-    assert offline.OfflineConfig(dataset="halfcheetah-medium").agent_config().lam == 0.25  # 0.5 collapses there
+    assert offline.OfflineConfig(algo="o-d4pg").agent.distortion.spec == "neutral"
+    assert offline.OfflineConfig(dataset="halfcheetah-medium-paper").agent.lam == 0.5   # the paper's λ
+    assert offline.OfflineConfig(dataset="halfcheetah-medium").agent.lam == 0.25  # 0.5 collapses there
 
 
 @pytest.mark.parametrize("algo", ["oraac", "o-d4pg", "raac", "vae"])
 def test_the_cpu_preset_keeps_table_1s_recipe_and_set_gives_the_cheaper_one(algo):
     """Table 1 was made with B = 256 and a d-wide critic merge; the recipe that halves the sweep (docs/speed.md) is
     ``--set critic_merge=16 --set batch_size=128``, and the paper preset keeps its own sizes."""
-    cfg = offline.OfflineConfig(algo=algo).agent_config()
+    cfg = offline.OfflineConfig(algo=algo).agent
     assert (cfg.critic_merge, cfg.batch_size, cfg.gamma, cfg.vae_hidden) == (None, 256, 0.9, (256, 256))
-    cheap = offline.OfflineConfig(algo=algo, agent={"critic_merge": 16, "batch_size": 128}).agent_config()
+    cheap = offline.OfflineConfig(algo=algo, settings={"critic_merge": 16, "batch_size": 128}).agent
     assert (cheap.critic_merge, cheap.batch_size, cheap.gamma) == (16, 128, 0.9)
-    paper = offline.OfflineConfig(algo=algo, preset="paper").agent_config()
+    paper = offline.OfflineConfig(algo=algo, preset="paper").agent
     assert (paper.critic_merge, paper.batch_size, paper.critic_width) == (16, 256, 256)
 
 
@@ -121,7 +124,7 @@ def test_sweep_skips_finished_runs_and_takes_any_executor(small_hopper, tmp_path
     more = table.make_jobs(["hopper-medium"], ["Behavior"], 4, tmp_path)    # a larger sweep reuses the smaller
     table.sweep(more, workers=1, log=lambda *_: None)
     assert sorted(calls) == [0, 1, 1, 2, 3]
-    other = table.make_jobs(["hopper-medium"], ["Behavior"], 1, tmp_path, final_episodes=50)
+    other = table.make_jobs(["hopper-medium"], ["Behavior"], 1, tmp_path, **sweep_of(final_episodes=50))
     assert not table.is_done(other[0][2], other[0][1])                     # other settings: not the same run
     cells = table.collect(more)["hopper-medium"]["Behavior"]
     assert len(cells["per_seed"]) == 4 and set(cells["summary"]) == {"cvar_0.1", "mean", "duration"}
@@ -137,12 +140,12 @@ def test_lambda_sweep_jobs_and_figure(tmp_path):
                        "hopper-medium/O-RAAC_0.1/lam0.5/seed0", "hopper-medium/O-RAAC_0.1/lam0.5/seed1",
                        "hopper-medium/O-RAAC_0.1/seed0", "hopper-medium/O-RAAC_0.1/seed1",
                        "hopper-medium/VAE/seed0", "hopper-medium/VAE/seed1"]
-    assert [c.resolved()["lam"] for _, c, _ in jobs[:6]] == [0.1, 0.1, 0.25, 0.25, 0.5, 0.5]
+    assert [c.agent.lam for _, c, _ in jobs[:6]] == [0.1, 0.1, 0.25, 0.25, 0.5, 0.5]
     assert table.job_dir(tmp_path, jobs[2][1], "O-RAAC_0.1") == tmp_path / "hopper-medium/O-RAAC_0.1/seed0"
     # the default λ of a dataset is the same run as that λ given explicitly (so a λ sweep can reuse the table's)
     default = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path)[0][1]
     explicit = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path, lambdas=(0.25,))[0][1]
-    assert default.resolved() == explicit.resolved()
+    assert default.to_dict() == explicit.to_dict()
     from tinyoraac.plots import offline as plots_offline
     fig = plots_offline.lambda_ablation({"hopper-medium": {0.1: [1.0, 3.0], 0.5: [-2.0]}}, tmp_path / "lam.png")
     (line,) = fig.axes[0].get_lines()[:1]
@@ -153,20 +156,21 @@ def test_lambda_sweep_jobs_and_figure(tmp_path):
 def test_agent_settings_get_their_own_folders_and_rows(small_hopper, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(offline.data, "load", lambda *a, **k: small_hopper)
     tiny = dict(steps=20, eval_every=10, eval_episodes=2, final_episodes=2, data_size=20_000)
-    base = table.make_jobs(["hopper-medium"], ["O-D4PG"], 1, tmp_path, **tiny)
-    sized = table.make_jobs(["hopper-medium"], ["O-D4PG"], 1, tmp_path, lambdas=(0.1,),
-                            agent={"batch_size": 16, "actor_hidden": [8, 8]}, **tiny)
+    jobs = lambda: (table.make_jobs(["hopper-medium"], ["O-D4PG"], 1, tmp_path, **sweep_of(**tiny)),
+                    table.make_jobs(["hopper-medium"], ["O-D4PG"], 1, tmp_path, lambdas=(0.1,),
+                                    **sweep_of(agent={"batch_size": 16, "actor_hidden": [8, 8]}, **tiny)))
+    base, sized = jobs()
     assert base[0][2] == tmp_path / "hopper-medium/O-D4PG/seed0"
     assert sized[0][2] == tmp_path / "hopper-medium/O-D4PG/lam0.1/actor_hidden8-8/batch_size16/seed0"
     table.sweep(base + sized, workers=1, log=lambda *_: None)
     res = json.loads((sized[0][2] / "results.json").read_text())
-    assert res["config"]["agent"] == {"batch_size": 16, "actor_hidden": [8, 8]}
-    assert json.loads((base[0][2] / "results.json").read_text())["config"]["agent"] == {}   # untouched
+    assert (res["config"]["agent"]["batch_size"], res["config"]["agent"]["actor_hidden"]) == (16, [8, 8])
+    assert json.loads((base[0][2] / "results.json").read_text())["config"]["agent"]["batch_size"] == 256  # untouched
     assert set(table.collect(base + sized)["hopper-medium"]) == {
         "O-D4PG", "O-D4PG λ=0.1 actor_hidden=8-8 batch_size=16"}
     # a changed default of the recipe (here B) makes the run another one: the sweep makes it again
-    recipe = {**offline.BUDGETS["cpu"], "agent": {**offline.BUDGETS["cpu"]["agent"], "batch_size": 64}}
-    monkeypatch.setitem(offline.BUDGETS, "cpu", recipe)
+    monkeypatch.setitem(AgentConfig.PRESETS, "cpu", {**AgentConfig.PRESETS["cpu"], "batch_size": 64})
+    base, sized = jobs()                                         # today's jobs, at the changed recipe
     assert table.is_done(sized[0][2], sized[0][1]) and not table.is_done(base[0][2], base[0][1])
     assert table.current(base + sized) == sized                  # and a report leaves it out, saying so
     from tinyoraac import table as table_cli
@@ -208,7 +212,7 @@ def test_offline_cli_with_a_tiny_budget(tmp_path, small_hopper):
     assert out.returncode == 0, out.stderr
     assert "selected: CVaR_0.1" in out.stdout
     res = json.loads((tmp_path / "run" / "results.json").read_text())
-    assert res["config"]["agent"] == {"batch_size": 32, "vae_hidden": [16, 16]}
+    assert (res["config"]["agent"]["batch_size"], res["config"]["agent"]["vae_hidden"]) == (32, [16, 16])
     bad = subprocess.run(cmd[:3] + ["--algo", "bcq"], capture_output=True, text=True, env=env, timeout=120)
     assert bad.returncode != 0 and "unknown algorithm 'bcq'" in bad.stderr and "Traceback" not in bad.stderr
 
@@ -218,16 +222,16 @@ def test_a_redesigned_dataset_is_another_run(tmp_path, monkeypatch):
     the old run as finished, and resuming or loading it is refused with what to do."""
     import dataclasses
     from tinyoraac.envs import mujoco
-    cfg = offline.OfflineConfig(dataset="hopper-medium", algo="behavior", steps=10)   # no agent: no checkpoint
+    cfg = offline.OfflineConfig(dataset="hopper-medium", algo="behavior")   # no agent: no checkpoint
     folder = tmp_path / "run"
     folder.mkdir()
-    (folder / "results.json").write_text(json.dumps({"config": cfg.resolved()}))
-    (folder / "run.json").write_text(json.dumps(cfg.resolved()))
-    assert table.is_done(folder, cfg) and offline.saved_config(folder).resolved() == cfg.resolved()
+    (folder / "results.json").write_text(json.dumps({"config": cfg.to_dict()}))
+    (folder / "run.json").write_text(json.dumps(cfg.to_dict()))
+    assert table.is_done(folder, cfg) and offline.saved_config(folder).to_dict() == cfg.to_dict()
     spec = mujoco.DATASETS["hopper-medium"]
     redesigned = dataclasses.replace(spec, risk=dataclasses.replace(spec.risk, penalty=spec.risk.penalty + 1))
     monkeypatch.setitem(mujoco.DATASETS, "hopper-medium", redesigned)
-    assert cfg.resolved()["design"]["risk"]["penalty"] == spec.risk.penalty + 1
+    assert cfg.to_dict()["design"]["risk"]["penalty"] == spec.risk.penalty + 1
     assert not table.is_done(folder, cfg)
     with pytest.raises(TinyOraacError, match="earlier design of hopper-medium"):
         offline.saved_config(folder)
@@ -249,14 +253,14 @@ def test_the_shipped_summary_holds_table_1_and_a_sweep_of_ones_own_takes_its_pla
     row, cfg, folder = table.make_jobs(["hopper-medium"], ["Behavior"], [0], tmp_path / "mine")[0]
     folder.mkdir(parents=True)
     metrics = {"cvar_0.1": 1.0, "mean": 2.0, "duration": 3.0}
-    (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": metrics,
+    (folder / "results.json").write_text(json.dumps({"config": cfg.to_dict(), "selected": metrics,
                                                      "final": metrics}))
     cells, source = results.table1(["hopper-medium"], tmp_path / "mine")
     assert source == f"the runs finished in {results.shown(tmp_path / 'mine')}"   # relative to the working dir
     assert cells["hopper-medium"]["Behavior"]["summary"]["mean"]["mean"] == 2.0
     old = table.make_jobs(["hopper-medium"], ["Behavior"], [0], tmp_path / "old")[0][2]   # made with other settings
     old.mkdir(parents=True)
-    (old / "results.json").write_text(json.dumps({"config": {**cfg.resolved(), "steps": 7}, "selected": metrics,
+    (old / "results.json").write_text(json.dumps({"config": {**cfg.to_dict(), "steps": 7}, "selected": metrics,
                                                   "final": metrics}))
     assert "shipped summary" in results.table1(["hopper-medium"], tmp_path / "old")[1]   # not shown as today's
 
@@ -267,7 +271,7 @@ def test_a_report_of_another_selection_says_which_report_it_replaces(tmp_path, c
     for _, cfg, folder in table.make_jobs(["hopper-medium"], ["Behavior"], [0, 1], tmp_path / "t"):
         folder.mkdir(parents=True)                                    # two finished runs (no agent: no checkpoint)
         metrics = {"cvar_0.1": 1.0, "mean": 2.0, "duration": 3.0}
-        (folder / "results.json").write_text(json.dumps({"config": cfg.resolved(), "selected": metrics,
+        (folder / "results.json").write_text(json.dumps({"config": cfg.to_dict(), "selected": metrics,
                                                          "final": metrics}))
     base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "Behavior",
             "--out", str(tmp_path / "t")]

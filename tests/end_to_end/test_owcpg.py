@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from autograd.test_util import check_grads
 
-from tinyoraac import actor, data, nn
+from tinyoraac import actor, data, nn, oraac
 from tinyoraac.baselines import wcpg
 from tinyoraac import owcpg as owcpg_cli
 from tinyoraac.experiments import offline, owcpg
 from tinyoraac.lib.normal import normal_cdf, normal_ppf
 from tinyoraac.metrics import cvar
+from tinyoraac.training import loop
 
 from conftest import assert_float32_throughout, tiny_dataset  # tests/conftest.py
 
@@ -69,7 +70,7 @@ def _cfg(**kw):
 
 
 def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
-    params = wcpg.train(_cfg(), tiny, progress=False)["state"].params
+    params = loop.train(wcpg.AGENT, _cfg(), tiny, progress=False)["state"].params
     assert params["vae"] and params["critic"].keys() == {"q", "m"}
 
 
@@ -77,10 +78,10 @@ def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
 
 
 def test_offline_config_is_o_wcpg_with_the_runs_budget():
-    cfg = offline.OfflineConfig(dataset="halfcheetah-medium-paper", algo="o-wcpg", agent={"alpha": 0.25}).agent_config()
+    cfg = offline.OfflineConfig(dataset="halfcheetah-medium-paper", algo="o-wcpg", settings={"alpha": 0.25}).agent
     assert isinstance(cfg, wcpg.Config) and cfg.use_vae and cfg.alpha == 0.25
-    assert cfg.lam == 0.5 and cfg.gamma == 0.9 and cfg.steps == offline.BUDGETS["cpu"]["steps"]  # the paper's λ, the CPU budget
-    assert offline.label(offline.OfflineConfig(algo="o-wcpg")) == "O-WCPG"
+    assert cfg.lam == 0.5 and cfg.gamma == 0.9 and cfg.steps == oraac.Config.preset("cpu").steps  # the paper's λ, the CPU budget
+    assert offline.OfflineConfig(algo="o-wcpg").label == "O-WCPG"
 
 
 # ------------------------------------------------------------------------------------------ Gaussian vs empirical returns
@@ -109,8 +110,8 @@ def test_return_distribution_compares_the_gaussian_with_the_rollouts(monkeypatch
 @pytest.mark.long(50)
 def test_short_offline_run_beats_a_uniform_random_policy(tmp_path, capsys):
     ds = data.make("hopper-medium", size=20_000, seed=0, verbose=False)
-    cfg = offline.OfflineConfig(dataset="hopper-medium", algo="o-wcpg", steps=800, eval_every=200, eval_episodes=10,
-                                final_episodes=30, agent=dict(batch_size=128, vae_hidden=(64, 64)))
+    cfg = offline.OfflineConfig(dataset="hopper-medium", algo="o-wcpg", eval_episodes=10, final_episodes=30,
+                                settings={"steps": 800, "eval_every": 200, "batch_size": 128, "vae_hidden": (64, 64)})
     res = offline.run(cfg, tmp_path, dataset=ds)
     # the saved run loads back: the final policy gives the same numbers on the same episodes
     final = owcpg.load_run(tmp_path, "final")

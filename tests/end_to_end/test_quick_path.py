@@ -80,7 +80,7 @@ def test_the_one_minute_path_runs_as_written(tmp_path):
     assert len(found) == 1, found
     off = json.loads(found[0].read_text())
     assert off["config"]["data_size"] == QUICK_SIZE and off["dataset"]["size"] == QUICK_SIZE
-    assert off["config"]["steps"] == offline_cli.QUICK["steps"] and off["log"] and off["evals"]
+    assert off["config"]["agent"]["steps"] == offline_cli.QUICK_AGENT["steps"] and off["log"] and off["evals"]
     assert all(off[k]["duration"] >= 1 and "cvar_0.1" in off[k] for k in ("selected", "final"))
     assert (found[0].parent / "final.npz").is_file() and (found[0].parent / "selected.npz").is_file()
     assert "pipeline check" in outputs["tinyoraac.offline"]
@@ -90,13 +90,14 @@ def test_quick_options_given_win_and_a_quick_run_has_a_folder_of_its_own(tmp_pat
     from tinyoraac.data import cli as data_cli
     monkeypatch.chdir(tmp_path)
     cfg, out, _ = offline_cli.setup(["--dataset", "hopper-medium", "--quick"])
-    assert (cfg.steps, cfg.eval_every, cfg.data_size) == (offline_cli.QUICK["steps"], cfg.steps // 3, QUICK_SIZE)
+    assert (cfg.agent.steps, cfg.agent.eval_every, cfg.data_size) == (offline_cli.QUICK_AGENT["steps"],
+                                                                      cfg.agent.steps // 3, QUICK_SIZE)
     assert out.name == f"seed{cfg.seed}-quick"                      # never the folder of a full run
     full_cfg, full_out, _ = offline_cli.setup(["--dataset", "hopper-medium"])
     assert full_out == out.with_name(f"seed{cfg.seed}") and full_cfg.data_size > QUICK_SIZE
     cfg, _, _ = offline_cli.setup(["--dataset", "hopper-medium", "--quick", "--steps", "600", "--data-size", "5000",
                                    "--final-episodes", "2", "--out", str(tmp_path / "mine")])
-    assert (cfg.steps, cfg.eval_every, cfg.data_size, cfg.final_episodes) == (600, 200, 5000, 2)
+    assert (cfg.agent.steps, cfg.agent.eval_every, cfg.data_size, cfg.final_episodes) == (600, 200, 5000, 2)
     seen = []
     monkeypatch.setattr(data_cli, "_run", lambda a, opts, names, out: seen.append(opts.data_size))
     for argv in (["make", "hopper-medium", "--quick"], ["make", "hopper-medium", "--quick", "--data-size", "3000"],

@@ -25,9 +25,11 @@ import pytest
 
 from tinyoraac import data, nn, oraac
 from tinyoraac.experiments import offline, table
-from tinyoraac.training import checkpoint
+from tinyoraac.training import checkpoint, loop
 from tinyoraac.distortions import DistortionError
 from tinyoraac.utils import DivergenceError, TinyOraacError, atomic_write
+
+from conftest import sweep_of  # tests/conftest.py
 
 TINY_AGENT = ["--set", "batch_size=32", "--set", "vae_hidden=[16, 16]", "--set", "actor_hidden=[16]",
               "--set", "critic_width=16", "--set", "log_every=10"]
@@ -153,13 +155,13 @@ def _bandit(T=200, reward=1.0):
 def test_divergence_names_the_network_the_step_and_the_checkpoint(tmp_path):
     cfg = oraac.Config(steps=50, batch_size=16, critic_width=8, actor_hidden=(8,), vae_hidden=(8,), log_every=5)
     with pytest.raises(DivergenceError, match=r"critic (loss|gradient) .* step 1\b.*none saved"):
-        oraac.train(cfg, _bandit(reward=3e38), progress=False)
+        loop.train(oraac.AGENT, cfg, _bandit(reward=3e38), progress=False)
     ds = _bandit()
-    oraac.train(cfg, ds, progress=False, checkpoint_dir=tmp_path, checkpoint_every=10)   # a good run, saved
+    loop.train(oraac.AGENT, cfg, ds, progress=False, checkpoint_dir=tmp_path, checkpoint_every=10)   # a good run
     ds["rewards"][:] = np.inf                                                              # then it goes bad
     with pytest.raises(DivergenceError, match=f"Last good checkpoint: {tmp_path}"):
-        oraac.train(oraac.Config(**{**cfg.to_dict(), "steps": 60}), ds, progress=False, checkpoint_dir=tmp_path,
-                    checkpoint_every=10, resume=False)
+        loop.train(oraac.AGENT, oraac.Config(**{**cfg.to_dict(), "steps": 60}), ds, progress=False,
+                   checkpoint_dir=tmp_path, checkpoint_every=10, resume=False)
 
 
 def test_offline_cli_reports_divergence_without_a_traceback(cache, tmp_path):
@@ -257,7 +259,7 @@ def _refused(command, argv, monkeypatch, capsys, work):
 OFFLINE_CASES = [   # (argv, exit status, fragment): every category of issue 21, for python -m tinyoraac.offline
     (["--dataset", "hopper-easy"], 2, "unknown dataset 'hopper-easy'; choose one of"),
     (["--algo", "bcq"], 2, "unknown algorithm 'bcq'; choose one of"),
-    (["--preset", "huge"], 2, "unknown preset 'huge'"),
+    (["--preset", "huge"], 2, "preset must be one of 'cpu', 'paper', got 'huge'"),
     (["--steps", "-5"], 2, "--steps: -5 is not allowed: it must be at least 1"),
     (["--steps", "0"], 2, "--steps: 0 is not allowed"),
     (["--eval-episodes", "0"], 2, "--eval-episodes: 0 is not allowed"),
@@ -268,7 +270,7 @@ OFFLINE_CASES = [   # (argv, exit status, fragment): every category of issue 21,
     (["--steps", "ten"], 2, "--steps: 'ten' is not a whole number"),
     (["--set", "batch_size=abc"], 2, "--set batch_size=abc: batch_size takes a whole number"),
     (["--set", "batch_size=64.5"], 2, "--set batch_size=64.5: batch_size takes a whole number"),
-    (["--set", "gamma=1.5"], 2, "need 0 ≤ gamma ≤ 1"),
+    (["--set", "gamma=1.5"], 2, "gamma must be in [0, 1], got 1.5"),
     (["--set", "batch_sise=64"], 2, "'batch_sise' is not a setting of oraac's Config; valid keys: actor_every"),
     (["--distortion", "cvar:0"], 2, "alpha must be in (0, 1]"),
     (["--lam", "-0.5"], 2, "--lam: -0.5 is not allowed"),
@@ -305,7 +307,7 @@ TABLE_CASES = [     # the same for python -m tinyoraac.table (``--seeds`` is a l
     (["--set", "batch_size=64.5"], "batch_size takes a whole number"),
     (["--set", "bogus=1"], "'bogus' is not a field of oraac.Config"),
     (["--distortion", "cvar:2"], "alpha must be in (0, 1]"),
-    (["--preset", "huge"], "unknown preset 'huge'"),
+    (["--preset", "huge"], "preset must be one of 'cpu', 'paper', got 'huge'"),
     (["--address", "tcp://x:1"], "--address and --scheduler-file are for --executor dask"),
 ]
 
@@ -356,10 +358,10 @@ def test_catalogue_unwritable_output_folder(cache, tmp_path):
 
 def test_catalogue_checkpoint_of_other_settings_is_refused_on_resume(tmp_path):
     cfg = oraac.Config(steps=10, batch_size=16, critic_width=8, actor_hidden=(8,), vae_hidden=(8,))
-    oraac.train(cfg, _bandit(), progress=False, checkpoint_dir=tmp_path, checkpoint_every=5)
+    loop.train(oraac.AGENT, cfg, _bandit(), progress=False, checkpoint_dir=tmp_path, checkpoint_every=5)
     other = oraac.Config(**{**cfg.to_dict(), "lr_actor": 0.5})
     with pytest.raises(checkpoint.CheckpointMismatch, match="lr_actor"):
-        oraac.train(other, _bandit(), progress=False, checkpoint_dir=tmp_path, resume=True)
+        loop.train(oraac.AGENT, other, _bandit(), progress=False, checkpoint_dir=tmp_path, resume=True)
 
 
 
@@ -367,7 +369,7 @@ def test_catalogue_checkpoint_metadata_alone_and_a_truncated_checkpoint(tmp_path
     """``load_meta`` (what the sweep reads to tell a finished run) gives ``load_raw``'s metadata without the arrays;
     a truncated or foreign file is a clear error either way."""
     cfg = oraac.Config(steps=10, batch_size=16, critic_width=8, actor_hidden=(8,), vae_hidden=(8,))
-    oraac.train(cfg, _bandit(), progress=False, checkpoint_dir=tmp_path, checkpoint_every=5)
+    loop.train(oraac.AGENT, cfg, _bandit(), progress=False, checkpoint_dir=tmp_path, checkpoint_every=5)
     meta = checkpoint.load_meta(tmp_path)
     assert meta == checkpoint.load_raw(tmp_path)[1] and meta["step"] == 10
     path = tmp_path / checkpoint.FILE
@@ -387,7 +389,8 @@ def test_same_seed_same_results_across_processes_and_worker_counts(cache, tmp_pa
               agent=dict(batch_size=32, vae_hidden=[16, 16], actor_hidden=[16], critic_width=16))
     results = {}
     for workers in (1, 2):
-        jobs = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "O-D4PG"], 2, tmp_path / f"w{workers}", **kw)
+        jobs = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "O-D4PG"], 2, tmp_path / f"w{workers}",
+                               **sweep_of(**kw))
         table.sweep(jobs, workers=workers, log=lambda *_: None)
         results[workers] = {str(f.relative_to(tmp_path / f"w{workers}")): json.loads((f / "results.json").read_text())
                             for _, _, f in jobs}

@@ -16,15 +16,15 @@ ROOT = Path(__file__).resolve().parents[2] / "tinyoraac"
 
 # Every module of the package in its layer; an import may go to the same layer or below, never up.
 LAYERS = {
-    0: ["tinyoraac.utils", "tinyoraac.lib", "tinyoraac.lib.process", "tinyoraac.lib.cli"],
-    1: ["tinyoraac.nn", "tinyoraac.metrics", "tinyoraac.lib.normal", "tinyoraac.lib.specs", "tinyoraac.lib.pickling",
+    0: ["tinyoraac.utils", "tinyoraac.lib", "tinyoraac.lib.process", "tinyoraac.lib.fields", "tinyoraac.lib.cli",
+        "tinyoraac.nn", "tinyoraac.metrics", "tinyoraac.lib.normal", "tinyoraac.lib.specs", "tinyoraac.lib.pickling",
         "tinyoraac.lib.fused", "tinyoraac.lib.chunked_adam",
-        "tinyoraac.envs", "tinyoraac.envs.car", "tinyoraac.envs.mujoco", "tinyoraac.envs.ids"],                            # toolkit
+        "tinyoraac.envs", "tinyoraac.envs.car", "tinyoraac.envs.mujoco", "tinyoraac.envs.ids"],        # base, toolkit
     2: ["tinyoraac.distortions", "tinyoraac.critic", "tinyoraac.vae", "tinyoraac.actor"],          # the paper
-    3: ["tinyoraac.agent", "tinyoraac.training", "tinyoraac.training.loop",
-        "tinyoraac.training.checkpoint"],                                                            # agent kit
+    3: ["tinyoraac.agent"],                                                                          # agent kit
     4: ["tinyoraac.oraac", "tinyoraac.baselines", "tinyoraac.baselines.wcpg", "tinyoraac.baselines.bear"],  # agents
-    5: ["tinyoraac.training.online", "tinyoraac.training.replay", "tinyoraac.training.population",
+    5: ["tinyoraac.training", "tinyoraac.training.skeleton", "tinyoraac.training.loop", "tinyoraac.training.checkpoint",
+        "tinyoraac.training.online", "tinyoraac.training.replay", "tinyoraac.training.population",
         "tinyoraac.training.population_offline",
         "tinyoraac.training.evaluate",                                                  # loops (no agent: NOT_ON)
         "tinyoraac.data", "tinyoraac.data.policies", "tinyoraac.data.ars", "tinyoraac.data.ship",
@@ -45,7 +45,7 @@ LAYERS = {
 # they run any agent through the ``agent.Agent`` interface, and an experiment picks the agents (the car's table of
 # algorithms is experiments/car.py's) and hands them over; the figures take plain data and name no agent either.
 NOT_ON = {5: {4}, 6: {4}}
-LAYER_NAMES = {9: "the package (import tinyoraac)", 0: "base", 1: "toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
+LAYER_NAMES = {9: "the package (import tinyoraac)", 0: "base and toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
                5: "loops and datasets", 6: "plots", 7: "experiments", 8: "commands"}
 # No circle is left (the dataset files' went when they moved into the data/ package).
 KNOWN_CIRCLES: list = []
@@ -150,6 +150,18 @@ def test_a_loop_that_named_an_agent_would_be_refused():
     g["tinyoraac.training.population"].add("tinyoraac.baselines.wcpg")
     assert wrong_way(g) == ["tinyoraac.training.online (layer 5) imports tinyoraac.oraac (layer 4)",
                             "tinyoraac.training.population (layer 5) imports tinyoraac.baselines.wcpg (layer 4)"]
+
+
+def test_folders_follow_the_layers():
+    """Each folder of the package is one layer: lib/ and envs/ the base, baselines/ the agents, training/ the loops,
+    data/ the datasets, plots/ the figures, experiments/ and coursework/ the experiments."""
+    by_folder: dict = {}
+    for name in modules():
+        parts = name.split(".")
+        if len(parts) > 1 and (ROOT / parts[1]).is_dir():
+            by_folder.setdefault(parts[1], set()).add(layer_of(name))
+    assert {folder: sorted(layers) for folder, layers in by_folder.items() if len(layers) > 1} == {}
+    assert by_folder["training"] == {5} and by_folder["baselines"] == {4}
 
 
 def test_no_import_circles_but_the_known_ones():

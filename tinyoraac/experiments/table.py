@@ -125,10 +125,14 @@ def job_dir(out: Path, cfg: offline.OfflineConfig, row: str, lam: float | None =
     return Path(out) / cfg.dataset / f"{row}{lam}{sets}" / f"seed{cfg.seed}"
 
 
-def row_key(row: str, lam: float | None = None, settings: dict | None = None) -> str:
-    """The table row of a job: ``ROW``, ``ROW λ=x`` for a λ run, plus `` key=value`` per agent setting."""
+def row_key(row: str, cfg: offline.OfflineConfig) -> str:
+    """The table row of a job: ``ROW``, ``ROW λ=x`` for a λ run, plus `` key=value`` per agent setting of the
+    sweep (those of ``cfg.settings`` that are not the row's own)."""
+    own = ROWS[row].get("settings", {})
+    lam = cfg.settings.get("lam")
+    rest = {k: v for k, v in cfg.settings.items() if k not in own and k != "lam"}
     return row + ("" if lam is None else f" λ={lam:g}") + "".join(
-        f" {k}={_value(v)}" for k, v in variant(settings or {}).items())
+        f" {k}={_value(v)}" for k, v in variant(rest).items())
 
 
 def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
@@ -189,7 +193,7 @@ def populations(todo: list, workers: int = 1) -> list:
 
 def make_jobs(datasets, rows, seeds, out, lambdas=(None,), template: offline.OfflineConfig | None = None,
               settings: dict | None = None) -> list:
-    """``(row key, OfflineConfig, folder)`` per dataset × row × λ × seed, each job ``dataclasses.replace`` of the
+    """``(row, OfflineConfig, folder)`` per dataset × row × λ × seed, each job ``dataclasses.replace`` of the
     ``template`` run (default ``OfflineConfig()``) with its dataset, algorithm, seed and agent settings: the
     sweep's ``settings``, then the row's and the λ's; ``seeds`` a list (or a count: 0..N-1)."""
     seeds = range(seeds) if isinstance(seeds, int) else seeds
@@ -206,8 +210,7 @@ def make_jobs(datasets, rows, seeds, out, lambdas=(None,), template: offline.Off
                 for seed in seeds:
                     cfg = dataclasses.replace(template, dataset=name, algo=algo, seed=seed,
                                               settings={**sweep_settings, **own})
-                    jobs.append((row_key(row, lam, sweep_settings), cfg,
-                                 job_dir(out, cfg, row, lam, sweep_settings)))
+                    jobs.append((row, cfg, job_dir(out, cfg, row, lam, sweep_settings)))
     return jobs
 
 
@@ -252,7 +255,7 @@ def finished(jobs: list):
             res = json.loads((folder / "results.json").read_text())
         except OSError:                  # none, or unreadable: not a finished run
             continue
-        yield row, cfg, res
+        yield row_key(row, cfg), cfg, res
 
 
 def load_runs(jobs: list) -> dict:
