@@ -1,4 +1,4 @@
-"""Milliseconds per update of the car's three agents (RAAC, D4PG, WCPG at ``car.RECIPE``), and what a run costs.
+"""Milliseconds per update of the car's three agents (RAAC, D4PG, WCPG as ``car.run`` trains them), and a run's cost.
 
     python benchmarks/bench_car.py            # 5 blocks of 400 updates per agent
     python benchmarks/bench_car.py --quick    # 5 blocks of 40
@@ -32,7 +32,7 @@ from tinyoraac.training.replay import ReplayBuffer  # noqa: E402
 
 def filled_buffer(rc: online.OnlineConfig, steps: int, rng) -> ReplayBuffer:
     """A replay buffer as the recipe fills it: prefix episodes of the car with random throttles."""
-    env, buf = car_env.make(), ReplayBuffer(2, 1, rc.buffer_size, rc.n_step, rc.gamma)
+    env, buf = car_env.make(), ReplayBuffer(2, 1, rc.buffer_size, rc.n_step, rc.agent.gamma)
     obs, _ = env.reset(seed=0)
     plen, n = car.drive_to_random_speed(rng)[1], 0
     for _ in range(steps):
@@ -66,7 +66,7 @@ def main() -> None:
     P = args.population
     iters = 40 if args.quick else 400
     cfg = car.CarConfig()
-    print(f"car agents at car.RECIPE (B={car.RECIPE['batch_size']}, n-step {car.RECIPE['n_step']}); median of 5 blocks "
+    print(f"car agents at car.RECIPE (B={car.batch_size()}, n-step {car.RECIPE['n_step']}); median of 5 blocks "
           f"of {iters}; BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS')}; load average before: "
           f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(f"{'agent':<6} {'update ms':>9} {'sample ms':>9} {'run s':>7} {f'pop{P} ms/agent':>15} {'speed-up':>8}   "
@@ -74,14 +74,14 @@ def main() -> None:
     for algo in cfg.algos:
         rc = cfg.run_config(algo, 0)
         rng = np.random.default_rng(0)
-        agent, agent_cfg = car.agent_of(rc)
-        state = agent.init(agent_cfg, 2, 1, np.float32(-1), np.float32(1), rng, car.S_MEAN, car.S_STD)
+        agent, B = car.agent_of(rc), rc.agent.batch_size
+        state = agent.init(rc.agent, 2, 1, np.float32(-1), np.float32(1), rng, car.S_MEAN, car.S_STD)
         buf = filled_buffer(rc, 5000, rng)
-        batches = [buf.sample(rng, rc.batch_size, state.s_mean, state.s_std) for _ in range(16)]
+        batches = [buf.sample(rng, B, state.s_mean, state.s_std) for _ in range(16)]
         i = iter(range(10 ** 9))
         up = median_ms(lambda: agent.update(state, batches[next(i) % 16], rng), iters)
-        sa = median_ms(lambda: buf.sample(rng, rc.batch_size, state.s_mean, state.s_std), iters)
-        states = [agent.init(car.agent_config(rc), 2, 1, np.float32(-1), np.float32(1), np.random.default_rng(s),
+        sa = median_ms(lambda: buf.sample(rng, B, state.s_mean, state.s_std), iters)
+        states = [agent.init(rc.agent, 2, 1, np.float32(-1), np.float32(1), np.random.default_rng(s),
                               car.S_MEAN, car.S_STD) for s in range(P)]
         pop, rngs = population.stack(states), [np.random.default_rng(s) for s in range(P)]
         j = iter(range(10 ** 9))

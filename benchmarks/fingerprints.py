@@ -241,11 +241,18 @@ def _run(h) -> dict:
 
 def _agents(cfgs) -> tuple:
     """The leading arguments of ``online.train`` / ``population.train`` for the car's run configs ``cfgs``: the
-    agent and its configs from the experiment's table (``car.agent_of``), or none on code whose loop held it."""
+    agent (code whose run configs hold the agent's Config, ``OnlineConfig.agent``), or the agent and its configs
+    from the experiment's table (``car.agent_of``, ``car.agent_config``), or none on code whose loop held it."""
     if not hasattr(car, "agent_of"):
         return ()
+    if "agent" in online.OnlineConfig.__dataclass_fields__:
+        return (car.agent_of(cfgs[0]),)
     agent, _ = car.agent_of(cfgs[0])
     return agent, [car.agent_config(c) for c in cfgs]
+
+
+def _seed(c) -> int:
+    return c.agent.seed if "agent" in online.OnlineConfig.__dataclass_fields__ else c.seed
 
 
 def case_online(out):
@@ -253,16 +260,16 @@ def case_online(out):
     for algo in ("raac", "d4pg", "wcpg"):
         for c in _car_configs(algo, (0, 1, 2) if algo != "d4pg" else (0,)):
             lead = _agents([c])
-            lead = (lead[0], lead[1][0]) if lead else ()
+            lead = (lead[0], lead[1][0]) if len(lead) == 2 else lead
             h = online.train(*lead, c, car_env.make, car.S_MEAN, car.S_STD, progress=False,
                              prefix=car.drive_to_random_speed)
-            solo[algo, c.seed] = sha(_run(h))
-            out[f"online.train {algo} seed {c.seed}"] = solo[algo, c.seed]
+            solo[algo, _seed(c)] = sha(_run(h))
+            out[f"online.train {algo} seed {_seed(c)}"] = solo[algo, _seed(c)]
     for algo in ("raac", "wcpg"):
         cfgs = _car_configs(algo, (0, 1, 2))
         hs = population.train(*_agents(cfgs), cfgs, car_env.make, car.S_MEAN, car.S_STD, progress=False,
                               prefix=car.drive_to_random_speed)
-        same = [sha(_run(h)) == solo[algo, c.seed] for c, h in zip(cfgs, hs)]
+        same = [sha(_run(h)) == solo[algo, _seed(c)] for c, h in zip(cfgs, hs)]
         out[f"population.train {algo} 3 seeds == solo"] = str(all(same))
         out[f"population.train {algo} 3 seeds"] = sha([_run(h) for h in hs])
 

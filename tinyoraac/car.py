@@ -25,8 +25,8 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from .experiments.car import (ALGOS, NAMES, RECIPE, CarConfig, Diverged, checkpoint_dir,  # noqa: E402
-                              format_table, jobs_of, quick_budget, run, save)
+from .experiments.car import (ALGOS, NAMES, OWN, CarConfig, Diverged, batch_size,  # noqa: E402
+                              checkpoint_dir, format_table, jobs_of, quick_budget, run, save)
 from .lib import cli  # noqa: E402
 from .training import checkpoint  # noqa: E402
 from .training.online import OnlineConfig  # noqa: E402
@@ -34,18 +34,17 @@ from .training.online import OnlineConfig  # noqa: E402
 PROG = "python -m tinyoraac.car"
 FIELDS = ["algos", "seeds", "distortion", "env_steps", "warmup", "eval_episodes", "workers", "population",
           "checkpoint_every", "trace_every", "out"]
-OWN = {"algo", "seed", "env_steps", "warmup", "distortion"}   # OnlineConfig fields that have options of their own
+AGENT_CONFIGS = tuple(dict.fromkeys(agent.Config for agent, _, _ in ALGOS.values()))   # oraac's, wcpg's
 
 
 def parser() -> argparse.ArgumentParser:
-    """The command's options, made from CarConfig's fields (help: the fields' comments)."""
+    """The command's options, made from CarConfig's fields (their help lines and domains, ``lib/fields.py``)."""
     p = cli.Parser(prog=PROG, description=__doc__.split("\n\n")[0],
                    formatter_class=argparse.RawDescriptionHelpFormatter)
     cli.add_fields(p, CarConfig, names=FIELDS, flags={"env_steps": "--steps", "eval_episodes": "--episodes"},
                    help={"algos": f"algorithms to run, any of {' '.join(sorted(ALGOS))}",
                          "distortion": "RAAC's distortion: cvar:0.1, wang:-0.75, neutral, file.py:fn, module:fn"},
-                   positive=("env_steps", "eval_episodes", "workers"),
-                   nonnegative=("seeds", "warmup", "population", "checkpoint_every", "trace_every"))
+                   nonnegative=("seeds",))
     p.add_argument("--resume", action="store_true",
                    help="continue the runs saved in OUT/checkpoints (same settings); an error if there are none")
     q = CarConfig.QUICK
@@ -54,7 +53,8 @@ def parser() -> argparse.ArgumentParser:
                         f"seed, {q['env_steps']} steps, warm-up and actor delay scaled to them, {q['eval_episodes']} "
                         f"episodes); options you give win over it")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a field of OnlineConfig for every run, e.g. --set mu=0.05 (repeatable)")
+                   help="a setting of the online loop (OnlineConfig) or of the agents (their Config; also as "
+                        "agent.NAME) for every run that has it, e.g. --set noise=0.1 --set kappa=0.05 (repeatable)")
     return p
 
 
@@ -62,11 +62,9 @@ def setup(args: argparse.Namespace) -> CarConfig:
     """The CarConfig of the parsed options: --quick's budget, then what the user typed; checked, and its --out
     checked writable. A cli.UsageError for anything wrong, before any work."""
     kw = cli.given(args, CarConfig, FIELDS)
-    online = cli.settings(args.set, OnlineConfig, exclude=OWN,
-                          what="a field of OnlineConfig (algorithm, seeds, steps, warm-up and distortion have "
-                               "options of their own)")
+    online = online_settings(args.set)
     if args.quick:   # QUICK's budget, then the options given; the warm-up scaled to the steps (unless given)
-        kw = quick_budget(online.get("batch_size", RECIPE["batch_size"]), **kw)
+        kw = quick_budget(batch_size(online), **kw)
     kw["algos"] = tuple(a.lower() for a in kw.get("algos", CarConfig.algos))
     with cli.usage():
         cfg = CarConfig(**kw, online=online, resume=args.resume)
@@ -75,6 +73,18 @@ def setup(args: argparse.Namespace) -> CarConfig:
         raise cli.nothing_to_resume(cfg.out, "checkpoint of these algorithms and seeds")
     cli.check_out(cfg.out)   # made now if missing, and tried by writing: not after training
     return cfg
+
+
+def online_settings(items: list) -> dict:
+    """``--set KEY=VALUE`` items as ``CarConfig.online``: a field of OnlineConfig or of an agent's Config by its
+    name, or ``agent.NAME`` (the agent's field, also where the loop has one of that name), converted by its type."""
+    what = ("a setting of the online loop or of the agents (algorithm, seeds, steps, warm-up and distortion have "
+            "options of their own)")
+    agent = [item for item in items if item.startswith("agent.")]
+    out = cli.settings([item for item in items if item not in agent], (OnlineConfig, *AGENT_CONFIGS),
+                       exclude=OWN, what=what)
+    given = cli.settings(agent, AGENT_CONFIGS, exclude=OWN, what="a setting of the agents")
+    return {**out, **{f"agent.{k}": v for k, v in given.items()}}
 
 
 def saved_runs(cfg: CarConfig) -> list[Path]:

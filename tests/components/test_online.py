@@ -1,4 +1,6 @@
 """The online loop (online.py): configuration, replay buffer, determinism, and a short learning run on the car."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -14,32 +16,47 @@ from conftest import full_size
 S_MEAN, S_STD = np.array([1.25, 1.0], np.float32), np.array([1.25, 1.0], np.float32)
 
 
+def _config(algo="raac", seed=0, agent=None, **loop):
+    """An online run of the car's ``algo``: its agent's Config (the "car" preset, ``agent`` settings) and ``loop``."""
+    return online.OnlineConfig(agent=car.agent_config(algo, seed, settings=agent), **loop)
+
+
+def _train(cfg, **kw):
+    return online.train(car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False, **kw)
+
+
 def test_unknown_algorithm_lists_the_valid_ones():
     """The car's table of algorithms (experiments/car.py) refuses a name it does not hold; the loop names none."""
     with pytest.raises(TinyOraacError, match=r"d4pg.*raac.*wcpg"):
-        car.agent_config(online.OnlineConfig(algo="ddpg"))
+        car.agent_config("ddpg")
 
 
 def test_the_loop_takes_the_agent_it_is_given_and_its_config():
-    cfg = online.OnlineConfig(algo="wcpg", env_steps=100, warmup=99)
+    cfg = _config("wcpg", env_steps=100, warmup=99)
     with pytest.raises(TinyOraacError, match="O-RAAC takes a tinyoraac.oraac.Config, got a tinyoraac.baselines.wcpg"):
-        online.Run(oraac.AGENT, car.agent_config(cfg), cfg, car_env.make)
-    run = online.Run(*car.agent_of(cfg), cfg, car_env.make)
-    assert run.agent is wcpg.AGENT and isinstance(run.state.config, wcpg.Config) and run.state.config.alpha == 0.1
+        online.Run(oraac.AGENT, cfg, car_env.make)
+    run = online.Run(car.agent_of(cfg), cfg, car_env.make)
+    assert run.agent is wcpg.AGENT and run.state.config is cfg.agent and run.state.config.alpha == 0.1
+    with pytest.raises(TinyOraacError, match="OnlineConfig.agent is the agent's Config"):
+        online.OnlineConfig(agent={"gamma": 0.9})
 
 
 @pytest.mark.parametrize("kw, message", [(dict(warmup=10, env_steps=10), "warmup"),
                                          (dict(warmup_mode="ou"), "warmup_mode"),
-                                         (dict(batch_size=10, buffer_size=5), "buffer_size")])
+                                         (dict(agent={"batch_size": 10}, buffer_size=5), "buffer_size")])
 def test_bad_configurations_are_refused(kw, message):
     with pytest.raises(TinyOraacError, match=message):
-        online.OnlineConfig(**kw)
+        _config(**kw)
 
 
 def test_agent_configs_of_the_three_algorithms():
-    raac = car.agent_config(online.OnlineConfig(algo="raac", distortion="wang:-0.75"))
-    d4pg = car.agent_config(online.OnlineConfig(algo="d4pg", distortion="wang:-0.75"))
-    w = car.agent_config(online.OnlineConfig(algo="wcpg", alpha=0.25))
+    """Each from its agent's "car" preset: the loop's config holds it (``OnlineConfig.agent``) and re-declares none
+    of its fields."""
+    raac = car.agent_config("raac", distortion="wang:-0.75")
+    d4pg = car.agent_config("d4pg", distortion="wang:-0.75")
+    w = car.agent_config("wcpg", settings={"alpha": 0.25})
+    assert raac.to_dict() == oraac.Config.preset("car", "raac", distortion="wang:-0.75").to_dict()
+    assert not {f.name for f in dataclasses.fields(online.OnlineConfig)} & {"gamma", "batch_size", "lr_actor", "seed"}
     assert isinstance(raac, oraac.Config) and not raac.use_vae and raac.lam == 1.0
     assert raac.distortion.spec == "wang:-0.75"
     assert d4pg.distortion.spec == "neutral"                    # --distortion applies to RAAC only
@@ -47,6 +64,25 @@ def test_agent_configs_of_the_three_algorithms():
     u = np.linspace(0, 1, 11, dtype=np.float32)
     np.testing.assert_allclose(d4pg.distortion(u), u)           # D4PG's actor maximises the mean
     assert raac.critic_width == 64 and raac.actor_hidden == (64, 64)  # Appendix "Architectures", car
+
+
+def test_the_cars_settings_go_to_the_loop_or_to_the_agents_that_have_them():
+    """``CarConfig.online`` (``--set``): a loop field by its name, an agent's field by its name or as agent.NAME
+    (also where the loop has a field of that name), each to the runs whose agent has it; a key of nobody's, or of
+    none of the algorithms run, is refused."""
+    cfg = car.CarConfig(online={"noise": 0.1, "kappa": 0.05, "alpha": 0.3, "log_every": 9, "agent.log_every": 7,
+                                "agent.lr_critic": 3e-3})
+    raac, w = cfg.run_config("raac", 4), cfg.run_config("wcpg", 4)
+    assert (raac.noise, raac.log_every, w.noise, w.log_every) == (0.1, 9, 0.1, 9)
+    assert (raac.agent.kappa, raac.agent.log_every, raac.agent.lr_critic, raac.agent.seed) == (0.05, 7, 3e-3, 4)
+    assert (w.agent.alpha, w.agent.lr_critic) == (0.3, 3e-3) and raac.agent.batch_size == w.agent.batch_size == 64
+    assert cfg.run_config("d4pg", 0).agent.distortion.spec == "neutral"
+    with pytest.raises(TinyOraacError, match="'bogus' is not a setting of the online loop or of the car's agents"):
+        car.CarConfig(online={"bogus": 1}).check()
+    with pytest.raises(TinyOraacError, match="kappa: not a setting of WCPG"):
+        car.CarConfig(algos=("wcpg",), online={"kappa": 0.05}).check()
+    with pytest.raises(TinyOraacError, match="'seed' is not a setting"):
+        car.CarConfig(online={"seed": 3}).check()              # the run's own: CarConfig.seeds
 
 
 def test_replay_buffer_overwrites_the_oldest_and_normalises_samples():
@@ -144,10 +180,9 @@ def test_update_with_the_one_step_discount_given_equals_the_default():
              "r": rng.standard_normal(B).astype(F), "s2": rng.standard_normal((B, 2)).astype(F),
              "d": (rng.random(B) < 0.3).astype(F)}
     for algo in ("raac", "wcpg"):
-        cfg = online.OnlineConfig(algo=algo, batch_size=B)
+        cfg = car.agent_config(algo, settings={"batch_size": B})
         module = car.ALGOS[algo][0]
-        states = [module.init(car.agent_config(cfg), 2, 1, np.full(1, -1, F), np.ones(1, F), np.random.default_rng(1))
-                  for _ in range(2)]
+        states = [module.init(cfg, 2, 1, np.full(1, -1, F), np.ones(1, F), np.random.default_rng(1)) for _ in range(2)]
         g = (F(cfg.gamma) * (1 - batch["d"])).astype(F)
         module.update(states[0], batch, np.random.default_rng(2))
         module.update(states[1], {**batch, "g": g}, np.random.default_rng(2))
@@ -164,11 +199,8 @@ def test_wcpg_n_step_moment_targets_by_hand():
 
 def test_prefix_episodes_hold_the_prefix_then_the_agent_and_end_after_explore_len():
     steps = []
-    cfg = online.OnlineConfig(algo="d4pg", env_steps=400, warmup=399, noise=0.0, warmup_mode="prefix",
-                              explore_len=7)
-    hist = online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False,
-                        prefix=lambda g: (np.array([0.5], np.float32),
-                                          steps.append(int(g.integers(0, 5))) or steps[-1]))
+    cfg = _config("d4pg", env_steps=400, warmup=399, noise=0.0, warmup_mode="prefix", explore_len=7)
+    hist = _train(cfg, prefix=lambda g: (np.array([0.5], np.float32), steps.append(int(g.integers(0, 5))) or steps[-1]))
     lengths = [e["length"] for e in hist["episodes"]]
     assert lengths == [k + 7 for k in steps[:len(lengths)]]             # each episode: its prefix, then 7 steps
     ep = hist["episodes"][0]
@@ -176,40 +208,44 @@ def test_prefix_episodes_hold_the_prefix_then_the_agent_and_end_after_explore_le
 
 
 def test_prefix_mode_records_which_actions_were_the_agents(monkeypatch):
-    cfg = online.OnlineConfig(algo="d4pg", env_steps=100, warmup=99, noise=0.0, warmup_mode="prefix", explore_len=5)
+    cfg = _config("d4pg", env_steps=100, warmup=99, noise=0.0, warmup_mode="prefix", explore_len=5)
     rows, add = [], online.ReplayBuffer.add
 
     def spy(self, s, a, r, s2, d, agent=True, end=False):
         rows.append((round(float(a[0]), 6), agent, end))
         return add(self, s, a, r, s2, d, agent, end)
     monkeypatch.setattr(online.ReplayBuffer, "add", spy)
-    online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False,
-                 prefix=lambda g: (np.array([0.7], np.float32), 3))
+    _train(cfg, prefix=lambda g: (np.array([0.7], np.float32), 3))
     # 3 prefix steps at 0.7, then the zero-initialised actor (a ≡ 0) for 5 steps, the last one ending the episode
     assert rows[:8] == [(0.7, False, False)] * 3 + [(0.0, True, False)] * 4 + [(0.0, True, True)]
     assert rows[8] == (0.7, False, False)
 
 
-@pytest.mark.parametrize("kw, message", [(dict(n_step=0), "n_step"), (dict(prefix_prob=1.5), "prefix_prob"),
+@pytest.mark.parametrize("kw, message", [(dict(n_step=0), "n_step must be a whole number of at least 1, got 0"),
+                                         (dict(prefix_prob=1.5), r"prefix_prob must be in \[0, 1\], got 1.5"),
                                          (dict(explore_len=-1), "explore_len"),
-                                         (dict(kappa=0.0), "kappa must be > 0, got 0.0"),
-                                         (dict(gamma=1.5), r"gamma must be in \[0, 1\]"),
-                                         (dict(mu=0.0), r"mu must be in \(0, 1\]"),
-                                         (dict(n_quantiles=0), "n_quantiles must be at least 1"),
-                                         (dict(actor_hidden=(64, 0)), "actor_hidden must be widths ≥ 1"),
-                                         (dict(actor_hidden=()), "actor_hidden"),
-                                         (dict(warmup=40, batch_size=64), "start at step 40.*batch of 64"),
-                                         (dict(warmup=10, learning_starts=20, batch_size=32), "start at step 20")])
+                                         (dict(noise=-0.1), "noise must be ≥ 0, got -0.1"),
+                                         (dict(agent={"kappa": 0.0}), "kappa must be positive, got 0.0"),
+                                         (dict(agent={"gamma": 1.5}), r"gamma must be in \[0, 1\]"),
+                                         (dict(agent={"mu": 0.0}), r"mu must be in \(0, 1\]"),
+                                         (dict(agent={"n_quantiles": 0}), "n_quantiles must be a whole number of at "
+                                                                          "least 1"),
+                                         (dict(agent={"actor_hidden": (64, 0)}), "actor_hidden must be a list of "
+                                                                                 "layer widths, each"),
+                                         (dict(warmup=40), "start at step 40.*batch of 64"),
+                                         (dict(warmup=10, learning_starts=20, agent={"batch_size": 32}),
+                                          "start at step 20")])
 def test_bad_recipe_settings_are_refused(kw, message):
-    """Every online run is checked where its config is made (not only the car's command), before any work."""
+    """Every online run is checked where its config is made (not only the car's command), before any work: the
+    loop's settings by OnlineConfig, the agent's by its Config (the "car" preset's B is 64)."""
     with pytest.raises(TinyOraacError, match=message):
-        online.OnlineConfig(**kw)
+        _config(**kw)
 
 
 @pytest.mark.parametrize("algo", ["raac", "wcpg"])
 def test_same_seed_same_numbers(algo):
-    cfg = online.OnlineConfig(algo=algo, seed=3, env_steps=260, warmup=200, warmup_low=0.0, warmup_high=1.0)
-    h1, h2 = (online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False) for _ in range(2))
+    cfg = _config(algo, seed=3, env_steps=260, warmup=200, warmup_low=0.0, warmup_high=1.0)
+    h1, h2 = (_train(cfg) for _ in range(2))
     assert h1["state"].step == 60
     for (_, x), (_, y) in zip(nn.tree_leaves(h1["state"].params), nn.tree_leaves(h2["state"].params)):
         np.testing.assert_array_equal(x, y)
@@ -218,10 +254,8 @@ def test_same_seed_same_numbers(algo):
 
 def test_warm_up_holds_one_throttle_per_episode_and_evaluate_hook_runs():
     seen = []
-    cfg = online.OnlineConfig(algo="d4pg", env_steps=300, warmup=250, noise=0.0, warmup_low=0.2, warmup_high=0.9,
-                              eval_every=100)
-    hist = online.train(*car.agent_of(cfg), cfg, car_env.make, S_MEAN, S_STD, progress=False,
-                        evaluate=lambda pi: seen.append(pi(np.zeros((3, 2), np.float32)).shape) or {"ok": 1.0})
+    cfg = _config("d4pg", env_steps=300, warmup=250, noise=0.0, warmup_low=0.2, warmup_high=0.9, eval_every=100)
+    hist = _train(cfg, evaluate=lambda pi: seen.append(pi(np.zeros((3, 2), np.float32)).shape) or {"ok": 1.0})
     assert seen == [(3, 1)] * 3 and [e["env_step"] for e in hist["evals"]] == [100, 200, 300]
     ep = hist["episodes"][0]                                     # constant throttle a: x = 0.005·a·t² ≥ 2.5
     assert 23 <= ep["length"] <= int(np.ceil(np.sqrt(500 / 0.2)))
@@ -230,10 +264,10 @@ def test_warm_up_holds_one_throttle_per_episode_and_evaluate_hook_runs():
 def test_custom_distortion_from_a_file_reaches_the_actor(tmp_path):
     f = tmp_path / "my_risk.py"
     f.write_text("import numpy as np\ndef beta(u, alpha=0.3):\n    return alpha * np.asarray(u)\n")
-    cfg = car.agent_config(online.OnlineConfig(algo="raac", distortion=f"{f}:beta:alpha=0.2"))
+    cfg = car.agent_config("raac", distortion=f"{f}:beta:alpha=0.2")
     np.testing.assert_allclose(cfg.distortion(np.array([0.5], np.float32)), [0.1], rtol=1e-6)
     with pytest.raises(distortions.DistortionError):
-        car.agent_config(online.OnlineConfig(algo="raac", distortion=f"{f}:nope"))
+        car.agent_config("raac", distortion=f"{f}:nope")
 
 
 # ------------------------------------------------------------------------------------------ learning
@@ -269,7 +303,7 @@ def _final(algo, seed):
     evaluated."""
     from tinyoraac.training import evaluate
     rc = car.CarConfig().run_config(algo, seed)
-    hist = online.train(*car.agent_of(rc), rc, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+    hist = online.train(car.agent_of(rc), rc, car_env.make, car.S_MEAN, car.S_STD, progress=False,
                         prefix=car.drive_to_random_speed)
     return evaluate.summary(evaluate.evaluate(car_env.make, online.act_fn(hist), 50, seed=99))
 

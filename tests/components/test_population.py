@@ -1,4 +1,5 @@
 """Populations (population.py): P seeds trained as one network stack give each seed's own numbers, bit for bit."""
+import dataclasses
 import os
 import signal
 
@@ -21,15 +22,14 @@ def _configs(algo, env_steps=1300, **kw):
 
 
 def _train(cfg, **kw):
-    return online.train(*car.agent_of(cfg), cfg, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+    return online.train(car.agent_of(cfg), cfg, car_env.make, car.S_MEAN, car.S_STD, progress=False,
                         prefix=car.drive_to_random_speed, **kw)
 
 
 def _train_population(cfgs, **kw):
     """The runs ``cfgs`` as one population of the first one's agent (the car's table: experiments/car.py)."""
-    agent = car.ALGOS[cfgs[0].algo][0]
-    return population.train(agent, [car.agent_config(c) for c in cfgs], cfgs, car_env.make, car.S_MEAN, car.S_STD,
-                            progress=False, prefix=car.drive_to_random_speed, **kw)
+    return population.train(car.agent_of(cfgs[0]), cfgs, car_env.make, car.S_MEAN, car.S_STD, progress=False,
+                            prefix=car.drive_to_random_speed, **kw)
 
 
 def _assert_same_run(alone, together, what):
@@ -48,7 +48,7 @@ def test_each_seed_of_a_population_ends_with_exactly_its_own_run(algo):
     cfgs = _configs(algo)
     together = _train_population(cfgs)
     for cfg, h in zip(cfgs, together):
-        _assert_same_run(_train(cfg), h, f"{algo} seed {cfg.seed}")
+        _assert_same_run(_train(cfg), h, f"{algo} seed {cfg.agent.seed}")
     assert together[0]["state"].step == 600
     a, b = (nn.tree_leaves(h["state"].params["actor"])[-1][1] for h in together)
     assert not np.array_equal(a, b)                          # the seeds did learn different actors
@@ -74,9 +74,9 @@ def test_linear_of_a_stack_is_each_layers_linear_forward_and_backward():
 
 
 def _states(cfgs):
-    rng = [np.random.default_rng(c.seed) for c in cfgs]
+    rng = [np.random.default_rng(c.agent.seed) for c in cfgs]
     low, high = np.array([-1.0], np.float32), np.array([1.0], np.float32)
-    return [oraac.init(car.agent_config(c), 2, 1, low, high, g) for c, g in zip(cfgs, rng)]
+    return [oraac.init(c.agent, 2, 1, low, high, g) for c, g in zip(cfgs, rng)]
 
 
 def test_agents_of_a_population_are_views_of_its_slices():
@@ -95,18 +95,18 @@ def test_agents_of_a_population_are_views_of_its_slices():
 def test_populations_refuse_agents_that_differ_in_more_than_the_seed():
     a, b = _configs("raac")
     with pytest.raises(TinyOraacError, match="lr_critic"):
-        population.stack(_states([a, online.OnlineConfig(**{**b.__dict__, "lr_critic": 3e-3})]))
+        population.stack(_states([a, dataclasses.replace(b, agent=dataclasses.replace(b.agent, lr_critic=3e-3))]))
+    with pytest.raises(TinyOraacError, match="lr_critic"):
+        _train_population([a, dataclasses.replace(b, agent=dataclasses.replace(b.agent, lr_critic=3e-3))])
     with pytest.raises(TinyOraacError, match="env_steps"):
-        _train_population([a, online.OnlineConfig(**{**b.__dict__, "env_steps": 1400})])
+        _train_population([a, dataclasses.replace(b, env_steps=1400)])
     with pytest.raises(TinyOraacError, match="best of n"):
         population.stack([oraac.init(oraac.Config(seed=s, n_action_samples=2), 3, 1, -1.0, 1.0, s) for s in (0, 1)])
     from tinyoraac.baselines import bear
     with pytest.raises(TinyOraacError, match="bear"):
         population.stack([bear.init(bear.Config(seed=s), 3, 1, -1.0, 1.0, s) for s in (0, 1)])
     with pytest.raises(TinyOraacError, match="O-RAAC takes a tinyoraac.oraac.Config, got a tinyoraac.baselines.wcpg"):
-        _train_population([a, online.OnlineConfig(**{**b.__dict__, "algo": "wcpg"})])     # one agent per population
-    with pytest.raises(TinyOraacError, match="one agent config per run: 1 for 2 runs"):
-        population.train(oraac.AGENT, [car.agent_config(a)], [a, b], car_env.make, progress=False)
+        _train_population([a, dataclasses.replace(b, agent=car.agent_config("wcpg", 4))])   # one agent per population
 
 
 def test_raac_and_d4pg_train_as_one_population_each_its_own_run():
@@ -115,14 +115,14 @@ def test_raac_and_d4pg_train_as_one_population_each_its_own_run():
     _, d4pg = _configs("d4pg", env_steps=1150, actor_delay=100)
     together = _train_population([raac, d4pg])
     for cfg, h in zip((raac, d4pg), together):
-        _assert_same_run(_train(cfg), h, f"{cfg.algo} seed {cfg.seed}")
+        _assert_same_run(_train(cfg), h, f"{cfg.agent.distortion.spec} seed {cfg.agent.seed}")
     assert [h["state"].config.distortion.spec for h in together] == ["cvar:0.1", "neutral"]
 
 
 def test_ctrl_c_stops_all_runs_at_one_step_and_they_resume_exactly(tmp_path, monkeypatch):
     cfgs = _configs("raac")
     full = _train_population(cfgs)
-    dirs = [tmp_path / f"seed{c.seed}" for c in cfgs]
+    dirs = [tmp_path / f"seed{c.agent.seed}" for c in cfgs]
     real_save, saves = checkpoint.save_raw, []
 
     def save_then_ctrl_c(*args):
@@ -139,7 +139,7 @@ def test_ctrl_c_stops_all_runs_at_one_step_and_they_resume_exactly(tmp_path, mon
     assert steps[0] == steps[1] and 0 < steps[0] < 600                        # both saved at the same update
     resumed = _train_population(cfgs, checkpoint_dirs=dirs, checkpoint_every=550, resume=True)
     for c, a, b in zip(cfgs, full, resumed):
-        _assert_same_run(a, b, f"seed {c.seed}")
+        _assert_same_run(a, b, f"seed {c.agent.seed}")
 
 
 def test_car_jobs_split_the_seeds_into_populations():
@@ -180,7 +180,7 @@ def test_final_agent_restores_the_policy_the_car_experiment_evaluated(tmp_path):
         rc, agent, st = car.final_agent(cfg, "raac", r["seed"])
         assert st.step == r["per_seed"]["updates"]
         out = evaluate.evaluate(car_env.make, lambda s: agent.act(st, s), cfg.eval_episodes, record=True,
-                                seed=1_000_000 + 10_000 * r["seed"], gamma=rc.gamma)   # as car.run evaluated it
+                                seed=1_000_000 + 10_000 * r["seed"], gamma=rc.agent.gamma)   # as car.run evaluated it
         L = int(out["lengths"][0])                                     # the dynamics are deterministic: one path
         np.testing.assert_array_equal(out["actions"][0, :L], r["actions"])
         np.testing.assert_array_equal(out["returns"], r["returns"])

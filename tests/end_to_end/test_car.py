@@ -171,7 +171,8 @@ def test_cli_a_diverged_seed_lets_the_others_finish_and_names_it(tmp_path, monke
 
     def sample(run):          # RAAC seed 1's batches turn NaN after 100 updates: its critic loss is NaN
         batch = real_sample(run)
-        if (run.config.algo, run.config.seed) == ("raac", 1) and run.state.step >= 100:
+        raac = run.config.agent.distortion.spec == "cvar:0.1"      # not D4PG (oraac's agent too, neutral)
+        if raac and run.config.agent.seed == 1 and run.state.step >= 100:
             batch = {**batch, "r": np.full_like(batch["r"], np.nan)}
         return batch
     monkeypatch.setattr(online.Run, "sample", sample)
@@ -200,7 +201,8 @@ def test_cli_set_overrides_reach_every_run(tmp_path):
                      "--set", "mu=0.05", "--set", "actor_hidden=[16, 16]"]) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["config"]["online"] == {"mu": 0.05, "actor_hidden": [16, 16]}
-    assert res["config"]["online_defaults"]["mu"] == 0.05
+    assert res["config"]["online_defaults"]["agent"]["mu"] == 0.05             # the agent's settings, by name
+    assert res["config"]["online_defaults"]["agent"]["actor_hidden"] == [16, 16]
 
 
 @pytest.mark.parametrize("item, words", [("bogus=1", ["bogus", "noise", "mu"]),

@@ -22,7 +22,7 @@ import dataclasses
 import json
 import multiprocessing as mp
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,17 +30,19 @@ import numpy as np
 from .. import distortions, oraac
 from ..baselines import wcpg
 from ..envs import car as car_env
-from ..lib import process
+from ..lib import fields, process
+from ..lib.fields import setting
 from ..metrics import mean_std
 from ..training import checkpoint, evaluate, online, population
-from ..utils import NONNEGATIVE, DivergenceError, Progress, TinyOraacError, check_fields, check_seeds, write_json
+from ..utils import DivergenceError, Progress, TinyOraacError, check_seeds, write_json
 
 NAMES = {"raac": "RAAC", "d4pg": "D4PG", "wcpg": "WCPG"}
-# The car's algorithms: name -> (agent, its variant); D4PG is RAAC's agent with the neutral distortion (agent_config)
-#   RAAC  IQN critic, actor maximising CVaR_0.1 of Z (any distortion), no VAE     oraac.Config.preset(algo="raac")
+# The car's algorithms: name -> (agent, its variant, what the car fixes); each agent's Config is its "car" preset
+#   RAAC  IQN critic, actor maximising CVaR_0.1 of Z (any distortion), no VAE     oraac.Config.preset("car", "raac")
 #   D4PG  RAAC with the neutral distortion: IQN critic, mean actor                   (Barth-Maron et al. 2018)
-#   WCPG  Gaussian critic (mean and second moment), actor on the Gaussian CVaR_0.1  wcpg.Config.preset(algo="wcpg")
-ALGOS = {"raac": (oraac.AGENT, "raac"), "d4pg": (oraac.AGENT, "raac"), "wcpg": (wcpg.AGENT, "wcpg")}
+#   WCPG  Gaussian critic (mean and second moment), actor on the Gaussian CVaR_0.1  wcpg.Config.preset("car", "wcpg")
+ALGOS = {"raac": (oraac.AGENT, "raac", {}), "d4pg": (oraac.AGENT, "raac", {"distortion": "neutral"}),
+         "wcpg": (wcpg.AGENT, "wcpg", {})}
 METRICS = ("cvar_0.1", "mean", "risky_steps", "total_steps")
 S_MEAN = np.array([1.25, 1.0], np.float32)   # fixed state scales: (x − 1.25)/1.25 and (v − 1)/0.1, so that the
 S_STD = np.array([1.25, 0.1], np.float32)    # networks resolve the speed limit v = 1 (a fine within 0.05 of it)
@@ -48,44 +50,81 @@ TAU = np.linspace(0.005, 0.995, 100, dtype=np.float32)  # levels of the quantile
 TRACE_X, TRACE_V = 1.0, np.linspace(0.0, 1.6, 17)       # the policy trace records a(x = 1, v) on this v grid
 
 # How the three agents are trained on the car (docs/car.md, "The training recipe"). The paper leaves all of it
-# open; each choice removes one obstacle measured in docs/car.md:
+# open; each choice removes one obstacle measured in docs/car.md. The agents' part is their "car" preset: the
+# paper's actor rate 1e-4, μ = 0.05 (the goal's value reaches the start in ~20 hops), B = 64, rewards × 0.01, raw
+# states (scaled here: S_MEAN, S_STD), for RAAC and D4PG 16 quantile levels and κ = 0.01 in scaled reward units.
+# The quantile Huber loss is quadratic for |δ| < κ, where it fits *expectiles*: with κ = 1 (100 reward units)
+# every TD error of the car is there and the fines' tail, the one thing RAAC needs, disappears (on a 10-step chain
+# of Bernoulli fines the learned quantiles span 26 instead of 96 reward units; at κ = 0.01 the true ones). The
+# loop's part (``online.OnlineConfig``):
 RECIPE = dict(
     warmup_mode="prefix",   # every warm-up episode, and half the later ones, start with ``drive_to_random_speed``
     prefix_prob=0.5,
     explore_len=40,         # ... and end 40 steps after it: many short episodes, every speed covered
     n_step=20,              # 20-step returns along the agent's own actions (1-step TD smears the fines' tail)
-    lr_actor=1e-4,          # the paper's actor rate (Appendix, Hyperparameters)
-    mu=0.05,                # a faster target network: the goal's value reaches the start in ~20 hops
     noise=0.05,             # the agent's exploration noise, small so that its n-step returns are near on-policy
-    batch_size=64,
     updates_per_step=2,     # two updates per environment step: the critic keeps up with the actor once it moves
 )
 # Critic first: the actor is frozen (``actor_delay``) for the first 6,000 updates (of the default 30,000), while the
 # critic learns the initial, coasting policy (a ≡ 0). A run with no more updates than that (``--quick``) freezes it
 # for a fifth of its own instead, so that any budget trains an actor.
 ACTOR_DELAY, SHORT_RUN_DELAY = 6000, 0.2
+# What a run's own settings give, not ``CarConfig.online``: the algorithm, the seed, the budget, the distortion
+OWN = ("algo", "seed", "env_steps", "warmup", "distortion", "agent")
 
 
-def agent_config(rc: online.OnlineConfig):
-    """The agent's own Config of the online run ``rc`` (oraac.Config for RAAC and D4PG, wcpg.Config for WCPG)."""
-    if rc.algo not in ALGOS:
-        raise TinyOraacError(f"unknown algorithm {rc.algo!r}; choose one of {sorted(ALGOS)}")
-    agent, variant = ALGOS[rc.algo]
-    kw = dict(seed=rc.seed, gamma=rc.gamma, mu=rc.mu, reward_scale=rc.reward_scale, batch_size=rc.batch_size,
-              actor_every=rc.actor_every, critic_width=rc.critic_width, actor_hidden=tuple(rc.actor_hidden),
-              lr_actor=rc.lr_actor, lr_critic=rc.lr_critic, normalize_states=False)
-    if agent is oraac.AGENT:
-        kw.update(n_quantiles=rc.n_quantiles, n_target_quantiles=rc.n_quantiles, kappa=rc.kappa,
-                  n_actor_quantiles=rc.n_actor_quantiles, critic_merge=rc.critic_merge,
-                  distortion=rc.distortion if rc.algo == "raac" else "neutral")
-    else:
-        kw["alpha"] = rc.alpha
-    return agent.Config.preset("cpu", variant, **kw)
+def agent_config(algo: str, seed: int = 0, distortion="cvar:0.1", settings: dict | None = None):
+    """The agent's Config of the car's ``algo`` (``oraac.Config`` for RAAC and D4PG, ``wcpg.Config`` for WCPG): its
+    agent's ``"car"`` preset, the variant, the seed, the ``distortion`` (RAAC's), ``settings`` (the agent's fields
+    of ``CarConfig.online``) and what the car fixes (D4PG: the neutral distortion), in that order."""
+    if algo not in ALGOS:
+        raise TinyOraacError(f"unknown algorithm {algo!r}; choose one of {sorted(ALGOS)}")
+    agent, variant, fixed = ALGOS[algo]
+    own = {"distortion": distortion} if "distortion" in agent.Config.__dataclass_fields__ else {}
+    return agent.Config.preset("car", variant, **{"seed": int(seed), **own, **(settings or {}), **fixed})
 
 
-def agent_of(rc: online.OnlineConfig) -> tuple:
-    """``(agent, its config)`` of the online run ``rc``: the first two arguments of ``online.train``."""
-    return ALGOS[rc.algo][0], agent_config(rc)
+def agent_of(rc: online.OnlineConfig):
+    """The agent (``agent.Agent``) whose Config the online run ``rc`` holds: the first argument of ``online.train``."""
+    for agent, _, _ in ALGOS.values():
+        if isinstance(rc.agent, agent.Config):
+            return agent
+    raise TinyOraacError(f"no algorithm of the car has an agent of {type(rc.agent).__name__}")
+
+
+def split_settings(algo: str, settings: dict) -> tuple[dict, dict]:
+    """``(loop, agent)``: the settings of ``CarConfig.online`` for the online loop (``OnlineConfig``'s fields) and
+    for ``algo``'s agent (its Config's fields, by plain name or as ``agent.NAME``); the fields of another agent's
+    Config (WCPG's ``alpha`` for RAAC) are left out. A TinyOraacError names a key that is none of these."""
+    loop, agent = {}, {}
+    for key, value in settings.items():
+        where = _place(algo, key)
+        if where == "loop":
+            loop[key] = value
+        elif where == "agent":
+            agent[key.removeprefix("agent.")] = value
+    return loop, agent
+
+
+def _names(Config) -> set:
+    """The fields of ``Config`` that ``CarConfig.online`` may set."""
+    return {f.name for f in dataclasses.fields(Config)} - set(OWN)
+
+
+def _place(algo: str, key: str) -> str | None:
+    """Where the setting ``key`` of ``CarConfig.online`` goes in a run of ``algo``: "loop", "agent" or None (a
+    field of another algorithm's agent); a TinyOraacError if it is a field of none."""
+    name = key.removeprefix("agent.")
+    if name == key and name in _names(online.OnlineConfig):
+        return "loop"
+    if name in _names(ALGOS[algo][0].Config):
+        return "agent"
+    anyone = set().union(*(_names(agent.Config) for agent, _, _ in ALGOS.values()))
+    if name not in anyone:
+        raise TinyOraacError(f"{key!r} is not a setting of the online loop or of the car's agents (the algorithm, "
+                             f"seeds, steps, warm-up and distortion are the car's own): choose from "
+                             f"{', '.join(sorted(_names(online.OnlineConfig) | anyone))}")
+    return None
 
 
 def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
@@ -98,20 +137,25 @@ def drive_to_random_speed(rng: np.random.Generator) -> tuple[np.ndarray, int]:
 
 @dataclass
 class CarConfig:
-    """The car experiment: which runs, how long, how evaluated. Agent hyperparameters live in ``online``."""
-    algos: tuple = ("raac", "d4pg", "wcpg")     # algorithms to run (names of ALGOS)
-    seeds: tuple = (0, 1, 2)                    # training seeds (the paper's 5: --seeds 0 1 2 3 4, ~7½ minutes)
-    distortion: str = "cvar:0.1"                # RAAC's risk distortion (spec, file.py:fn or module:fn)
-    env_steps: int = 16000                      # environment interactions per run, warm-up included
-    warmup: int = 1000                          # warm-up steps: no updates yet (prefix, then the initial actor)
-    eval_episodes: int = 200                    # evaluation episodes per final policy (paper: 1000 steps)
-    workers: int = 3                            # parallel worker processes (one BLAS thread each), one per job
-    population: int = 0                         # seeds trained together as one population (0: all of an algorithm)
-    out: str = "runs/car"                       # output folder for results.json and the figures
-    online: dict = field(default_factory=dict)  # overrides of online.OnlineConfig fields (e.g. {"noise": 0.3})
-    checkpoint_every: int = 1000                # save each run every this many steps in OUT/checkpoints (0: never)
-    resume: bool = False                        # continue the runs saved in OUT/checkpoints (same settings)
-    trace_every: int = 0                        # every this many steps record the policy (policy_trace.png; 0: never)
+    """The car experiment: which runs, how long, how evaluated; ``online`` changes the loop's settings (``RECIPE``)
+    and the agents' (their ``"car"`` presets)."""
+    algos: tuple = setting(("raac", "d4pg", "wcpg"), "algorithms to run (names of ALGOS)")
+    seeds: tuple = setting((0, 1, 2), "training seeds (the paper's 5: --seeds 0 1 2 3 4, ~7½ minutes)")
+    distortion: object = setting("cvar:0.1", "RAAC's risk distortion (spec, file.py:fn or module:fn)")
+    env_steps: int = setting(16000, "environment interactions per run, warm-up included", at_least=1)
+    warmup: int = setting(1000, "warm-up steps: no updates yet (prefix, then the initial actor)", at_least=0)
+    eval_episodes: int = setting(200, "evaluation episodes per final policy (paper: 1000 steps)", at_least=1)
+    workers: int = setting(3, "parallel worker processes (one BLAS thread each), one per job", at_least=1)
+    population: int = setting(0, "seeds trained together as one population (0: all of an algorithm)", at_least=0)
+    out: str = setting("runs/car", "output folder for results.json and the figures")
+    online: dict = setting(help="settings of the online loop (online.OnlineConfig) or of the agents (their Config, "
+                                "by name or as agent.NAME) that differ from the recipe, e.g. {\"noise\": 0.3}",
+                           factory=dict)
+    checkpoint_every: int = setting(1000, "save each run every this many steps in OUT/checkpoints (0: never)",
+                                    at_least=0)
+    resume: bool = setting(False, "continue the runs saved in OUT/checkpoints (same settings)")
+    trace_every: int = setting(0, "every this many steps record the policy (policy_trace.png; 0: never)",
+                               at_least=0)
 
     # --quick: a pipeline check in seconds (1,272 updates, the actor moving after 254; warm-up: ``scaled_warmup``)
     QUICK = dict(seeds=(0,), env_steps=700, eval_episodes=20)
@@ -120,12 +164,14 @@ class CarConfig:
         self.distortion = distortions.get(self.distortion)  # parsed and checked once, here (fails early)
 
     def run_config(self, algo: str, seed: int) -> online.OnlineConfig:
-        """The OnlineConfig of one (algorithm, seed) run: the recipe, the actor frozen for its first ``ACTOR_DELAY``
-        updates (a fifth of a shorter run's; unless ``online`` sets ``actor_delay``), then ``online``'s overrides."""
-        rc = online.OnlineConfig(algo=algo, seed=int(seed), env_steps=self.env_steps, warmup=self.warmup,
-                                 warmup_low=0.0, warmup_high=1.0, distortion=self.distortion,
-                                 **{**RECIPE, "eval_every": self.trace_every, **self.online})
-        if "actor_delay" not in self.online:
+        """The OnlineConfig of one (algorithm, seed) run: the recipe and the agent's Config (``agent_config``), the
+        actor frozen for its first ``ACTOR_DELAY`` updates (a fifth of a shorter run's; unless ``online`` sets
+        ``actor_delay``), then ``online``'s settings."""
+        loop, settings = split_settings(algo, self.online)
+        rc = online.OnlineConfig(agent=agent_config(algo, seed, self.distortion, settings), env_steps=self.env_steps,
+                                 warmup=self.warmup, warmup_low=0.0, warmup_high=1.0,
+                                 **{**RECIPE, "eval_every": self.trace_every, **loop})
+        if "actor_delay" not in loop:
             start = rc.warmup if rc.learning_starts is None else rc.learning_starts
             updates = max(0, rc.env_steps - start) * rc.updates_per_step
             rc.actor_delay = ACTOR_DELAY if updates > ACTOR_DELAY else round(SHORT_RUN_DELAY * updates)
@@ -137,28 +183,39 @@ class CarConfig:
         if bad or not self.algos:
             raise TinyOraacError(f"unknown algorithm(s) {bad}; choose from {sorted(ALGOS)}")
         check_seeds(self.seeds)
-        check_fields(self, counts=("env_steps", "eval_episodes", "workers"), what="car setting",
-                     domains={name: (f"≥ 0 (0: {zero})", NONNEGATIVE[1]) for name, zero in (
-                         ("population", "all seeds of an algorithm"), ("checkpoint_every", "never"),
-                         ("trace_every", "never"))})
-        if not 0 <= self.warmup < self.env_steps:
+        fields.check(self, "car setting ")
+        if not self.warmup < self.env_steps:
             raise TinyOraacError(f"need 0 ≤ warmup < env_steps (--warmup below --steps), got warmup={self.warmup}, "
                                  f"env_steps={self.env_steps}")
-        self.run_config(self.algos[0], self.seeds[0])  # OnlineConfig checks the online fields
+        idle = [key for key in self.online if all(_place(algo, key) is None for algo in self.algos)]
+        if idle:
+            raise TinyOraacError(f"{', '.join(idle)}: not a setting of {' or '.join(NAMES[a] for a in self.algos)} "
+                                 f"(a field of another algorithm's agent)")
+        for algo in self.algos:             # OnlineConfig and the agents' Configs check theirs
+            self.run_config(algo, self.seeds[0])
 
 
-def quick_budget(batch_size: int = RECIPE["batch_size"], **given) -> dict:
+def batch_size(online_settings: dict | None = None) -> int:
+    """B of the car's runs: the agents' "car" preset's, unless ``online_settings`` (``CarConfig.online``) set it."""
+    given = online_settings or {}
+    return given.get("batch_size", given.get("agent.batch_size", agent_config("raac").batch_size))
+
+
+def quick_budget(batch: int | None = None, **given) -> dict:
     """``--quick``'s CarConfig settings: ``CarConfig.QUICK``'s budget, then the settings ``given``; the warm-up
-    scaled to the steps (``scaled_warmup``) unless given. What the command and notebook 04 use."""
+    scaled to the steps (``scaled_warmup``, for batches of ``batch``, default the car's) unless given. What the
+    command and notebook 04 use."""
     kw = {**CarConfig.QUICK, **given}
-    kw.setdefault("warmup", scaled_warmup(kw["env_steps"], batch_size))
+    kw.setdefault("warmup", scaled_warmup(kw["env_steps"], batch))
     return kw
 
 
-def scaled_warmup(env_steps: int, batch_size: int = RECIPE["batch_size"]) -> int:
+def scaled_warmup(env_steps: int, batch: int | None = None) -> int:
     """The default's warm-up share of the steps (1,000 of 16,000) at a budget of ``env_steps`` (``--quick``), at
-    least one batch (the buffer must hold one when updates start) and at most half the steps."""
-    return min(max(batch_size, round(env_steps * CarConfig.warmup / CarConfig.env_steps)), env_steps // 2)
+    least one batch of ``batch`` (default the car's; the buffer must hold one when updates start) and at most half
+    the steps."""
+    batch = batch_size() if batch is None else batch
+    return min(max(batch, round(env_steps * CarConfig.warmup / CarConfig.env_steps)), env_steps // 2)
 
 
 class Diverged(DivergenceError):
@@ -195,8 +252,8 @@ def final_agent(cfg: CarConfig, algo: str, seed: int):
     if not checkpoint.exists(folder):
         raise TinyOraacError(f"no checkpoint of {NAMES.get(algo, algo)} seed {seed} in {folder}: train it first "
                              f"(car.run with checkpoint_every > 0 and out={cfg.out!r})")
-    r = online.Run(*agent_of(rc), rc, car_env.make, S_MEAN, S_STD, resume=True,
-                   checkpoint_dir=folder, prefix=drive_to_random_speed)
+    r = online.Run(agent_of(rc), rc, car_env.make, S_MEAN, S_STD, resume=True, checkpoint_dir=folder,
+                   prefix=drive_to_random_speed)
     return rc, r.agent, r.state
 
 
@@ -211,14 +268,12 @@ def run_group(cfg: CarConfig, algo: str, seeds, progress: bool = False) -> list[
               evaluate=trace if cfg.trace_every else None)
     if len(seeds) == 1:
         try:
-            hists = [online.train(agent, agent_config(rcs[0]), rcs[0], car_env.make, S_MEAN, S_STD,
-                                  progress=progress, checkpoint_dir=dirs[0], desc=f"{NAMES[algo]} seed {seeds[0]}",
-                                  **kw)]
+            hists = [online.train(agent, rcs[0], car_env.make, S_MEAN, S_STD, progress=progress,
+                                  checkpoint_dir=dirs[0], desc=f"{NAMES[algo]} seed {seeds[0]}", **kw)]
         except DivergenceError as e:
             hists = [e]
     else:
-        hists = population.train(agent, [agent_config(rc) for rc in rcs], rcs, car_env.make, S_MEAN, S_STD,
-                                 progress=progress, checkpoint_dirs=dirs,
+        hists = population.train(agent, rcs, car_env.make, S_MEAN, S_STD, progress=progress, checkpoint_dirs=dirs,
                                  descs=[f"{NAMES[algo]} seeds {', '.join(map(str, seeds))}"] * len(seeds), **kw)
     train_s = time.time() - t0
     return [{"algo": algo, "seed": int(seed), "error": str(hist)} if isinstance(hist, DivergenceError)
@@ -229,7 +284,7 @@ def _evaluate_run(cfg: CarConfig, algo: str, seed: int, rc, hist: dict, train_s:
     """The evaluation of one trained run: Table 2's columns, returns, quantiles, trajectory and trace."""
     pi = online.act_fn(hist)
     res = evaluate.evaluate(car_env.make, pi, cfg.eval_episodes, seed=1_000_000 + 10_000 * int(seed),
-                            record=True, gamma=rc.gamma)
+                            record=True, gamma=rc.agent.gamma)
     s0 = np.zeros((1, 2), np.float32)
     z = online.quantile_fn(hist)(s0, pi(s0), TAU[None])[0]                          # (N,)
     L = int(res["lengths"][0])                  # the dynamics are deterministic: every episode drives the same path

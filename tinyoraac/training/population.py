@@ -14,8 +14,8 @@ skeleton, ``training.skeleton.drive``, whose updates at one step :class:`Lockste
 for online runs, ``population_offline.train`` for offline ones), and agent p's batch and random draws are the ones
 it would use alone. Every stacked operation computes each agent's slice on that agent's numbers only, so agent p
 of a population ends with **the same parameters, bit for bit,** as when trained alone
-(``tests/components/test_population.py``, ``tests/components/test_population_offline.py``). What makes the one-agent code of ``oraac.update`` and ``wcpg.update``
-serve a stack, all of it here or named here:
+(``tests/components/test_population.py``, ``tests/components/test_population_offline.py``). What makes the
+one-agent code of ``oraac.update`` and ``wcpg.update`` serve a stack, all of it here or named here:
 * the batch arrays are stacked, (P, B, ...); the agents' code reads B from its config or from the rows of an
   array (``s.shape[-2]``) and builds new axes counted from the end (``[..., None]``, ``axis=-1``, ``out[..., :L]``),
   so a leading P passes through;
@@ -253,25 +253,24 @@ class Lockstep:
         detach(self.states)
 
 
-def train(agent, agent_configs: list, configs: list, make_env, s_mean=None, s_std=None, evaluate=None,
-          progress: bool = True, descs: list | None = None, checkpoint_dirs: list | None = None,
-          checkpoint_every: int = 0, resume: bool = False, prefix=None) -> list:
-    """``online.train`` of ``agent`` for each pair of ``agent_configs`` and ``configs`` (one agent on several seeds
-    or distortions, e.g. RAAC beside D4PG), in lockstep with one update for all; returns for each its history,
-    exactly the one ``online.train(agent, agent_configs[p], configs[p], ...)`` returns alone, or the
-    ``DivergenceError`` that stopped it (the others train on: :class:`Lockstep`).
+def train(agent, configs: list, make_env, s_mean=None, s_std=None, evaluate=None, progress: bool = True,
+          descs: list | None = None, checkpoint_dirs: list | None = None, checkpoint_every: int = 0,
+          resume: bool = False, prefix=None) -> list:
+    """``online.train`` of ``agent`` for each of ``configs`` (``online.OnlineConfig`` s equal but for their agent's
+    Config, whose seed and distortion may differ: one agent on several seeds or distortions, e.g. RAAC beside
+    D4PG), in lockstep with one update for all; returns for each its history, exactly the one
+    ``online.train(agent, configs[p], ...)`` returns alone, or the ``DivergenceError`` that stopped it (the others
+    train on: :class:`Lockstep`).
 
-    Per-run arguments are lists (``agent_configs``, ``configs``, ``descs``, ``checkpoint_dirs``: one per run); the
-    others are shared. The progress line is the first run's. Ctrl-C stops every run at the same step with a
-    checkpoint, so ``resume=True`` continues them together (runs saved at different steps catch up first)."""
+    Per-run arguments are lists (``configs``, ``descs``, ``checkpoint_dirs``: one per run); the others are shared.
+    The progress line is the first run's. Ctrl-C stops every run at the same step with a checkpoint, so
+    ``resume=True`` continues them together (runs saved at different steps catch up first)."""
     P = len(configs)
     if P == 0:
         raise TinyOraacError("give at least one config")
-    if len(agent_configs) != P:
-        raise TinyOraacError(f"give one agent config per run: {len(agent_configs)} for {P} runs")
-    _same_but(configs, "runs", MAY_DIFFER + ("algo",))
+    _same_but(configs, "runs", ("agent",))           # their agents' configs: by ``stack``
     descs, dirs = descs or [None] * P, checkpoint_dirs or [None] * P
-    runs = [online.Run(agent, a, c, make_env, s_mean, s_std, evaluate=evaluate, name=descs[p],
-                       checkpoint_dir=dirs[p], checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
-            for p, (a, c) in enumerate(zip(agent_configs, configs))]
+    runs = [online.Run(agent, c, make_env, s_mean, s_std, evaluate=evaluate, name=descs[p], checkpoint_dir=dirs[p],
+                       checkpoint_every=checkpoint_every, resume=resume, prefix=prefix)
+            for p, c in enumerate(configs)]
     return skeleton.drive(runs, progress=progress, together=Lockstep)
