@@ -549,25 +549,30 @@ def test_behaviour_training_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("recipe", [{}, dict(warmup_mode="prefix", prefix_prob=0.5, explore_len=15, n_step=5)])
 def test_the_online_car_loop_resumes_exactly_after_ctrl_c(tmp_path, monkeypatch, recipe):
+    import dataclasses
     from tinyoraac.experiments import car
     from tinyoraac.training import online
     from tinyoraac.envs import car as car_env
     from tinyoraac.utils import TrainingInterrupted
-    cfg = online.OnlineConfig(algo="raac", env_steps=700, warmup=300, batch_size=32, log_every=50, **recipe)
+    cfg = online.OnlineConfig(agent=car.agent_config("raac", settings={"batch_size": 32}), env_steps=700, warmup=300,
+                              log_every=50, **recipe)
     raac = car.agent_of(cfg)
-    full = online.train(*raac, cfg, car_env.make, progress=False)
-    real_save, saves = checkpoint.save_online, []
+    full = online.train(raac, cfg, car_env.make, progress=False)
+    real_save, saves = checkpoint.save_raw, []
 
     def save_then_ctrl_c(*args):
         real_save(*args)
         saves.append(1)
         if len(saves) == 2:
             os.kill(os.getpid(), signal.SIGINT)        # Ctrl-C just after the checkpoint of step 400
-    monkeypatch.setattr(checkpoint, "save_online", save_then_ctrl_c)
+    monkeypatch.setattr(checkpoint, "save_raw", save_then_ctrl_c)
     with pytest.raises(TrainingInterrupted, match="interrupted at step 400"):
-        online.train(*raac, cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200)
-    monkeypatch.setattr(checkpoint, "save_online", real_save)
-    resumed = online.train(*raac, cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200,
+        online.train(raac, cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200)
+    monkeypatch.setattr(checkpoint, "save_raw", real_save)
+    with pytest.raises(checkpoint.CheckpointMismatch, match=r"agent\.lr_critic differ"):   # the agent's count too
+        other = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, lr_critic=3e-3))
+        online.train(raac, other, car_env.make, progress=False, checkpoint_dir=tmp_path, resume=True)
+    resumed = online.train(raac, cfg, car_env.make, progress=False, checkpoint_dir=tmp_path, checkpoint_every=200,
                            resume=True)
     for (path, x), (_, y) in zip(nn.tree_leaves(full["state"].params), nn.tree_leaves(resumed["state"].params)):
         np.testing.assert_array_equal(x, y, err_msg=path)

@@ -103,13 +103,23 @@ def exists(folder) -> bool:
 
 
 def refuse_other_settings(path, now: dict, saved: dict) -> None:
-    """Raise :class:`CheckpointMismatch`, naming the fields that differ, unless the config a run has ``now`` is
-    the one its checkpoint at ``path`` was ``saved`` with (both as JSON reads them back: ``jsonable``)."""
+    """Raise :class:`CheckpointMismatch`, naming the fields that differ (a nested config's as ``agent.lr_critic``),
+    unless the config a run has ``now`` is the one its checkpoint at ``path`` was ``saved`` with (both as JSON
+    reads them back: ``jsonable``)."""
+    now, saved = _flat(now), _flat(saved)
     diff = sorted(k for k in set(now) | set(saved) if now.get(k) != saved.get(k))
     if diff:
         raise CheckpointMismatch(f"{path} was made with other settings ({', '.join(diff)} differ: e.g. "
                                  f"{diff[0]}={saved.get(diff[0])!r} there, {now.get(diff[0])!r} now); "
                                  f"resume with the same settings or start a new output folder")
+
+
+def _flat(config: dict, prefix: str = "") -> dict:
+    """A config dict with the fields of its nested dicts as ``name.field``."""
+    out = {}
+    for k, v in config.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) and v else {f"{prefix}{k}": v})
+    return out
 
 
 def copy_into(dst, src) -> None:
