@@ -10,7 +10,7 @@ one after the other (``alone``) and as one population (``population.update``), i
 on one BLAS thread;
 ``--merge`` sets the critic's merge width n (0: d wide, the CPU preset with which Table 1 was made; 16: the
 paper's), to measure what a cheaper critic would buy; the last columns are the population's cost of copying its arrays before each update (what lets a diverged seed be
-undone, ``training/population_offline.py``) and whether every seed ended bit for bit as alone. ``--sweep STEPS``
+undone, ``population.Lockstep``) and whether every seed ended bit for bit as alone. ``--sweep STEPS``
 runs ``table.sweep`` of the two rows on ``--dataset`` with ``--seeds`` seeds at STEPS steps (evaluations every
 STEPS/20, 20 and 100 episodes, as the default sweep), once with every seed alone and once with populations, in
 this process, and prints the CPU seconds of each (``time.process_time``). Another job on these shared 2-core
@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 
 from tinyoraac import data, nn  # noqa: E402
 from tinyoraac.experiments import offline, table  # noqa: E402
-from tinyoraac.training import checkpoint, population, population_offline  # noqa: E402
+from tinyoraac.training import checkpoint, population  # noqa: E402
 
 ROWS = ("O-RAAC_0.1", "O-D4PG")
 S, A, N = 17, 6, 20_000          # HalfCheetah's state and action dimensions; transitions of the random data
@@ -80,7 +80,7 @@ def per_update(row: str, seeds: int, batch: int, iters: int, blocks: int, merge:
     solo = fresh()
     states, rngs = (list(x) for x in zip(*fresh()))
     pop = population.stack(states)
-    snapshot = population_offline.Snapshot(pop)
+    snapshot = population.Snapshot(pop)
     alone, together, copy = (t / seeds for t in timed(
         [lambda: [agent.update(st, batch_of(g), g) for st, g in solo],
          lambda: population.update(agent, pop, states, [batch_of(g) for g in rngs], rngs),
