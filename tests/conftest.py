@@ -100,3 +100,14 @@ def sweep_of(**kw) -> dict:
     settings = dict(kw.pop("agent", {}))
     settings.update({k: v for k, v in kw.items() if k not in run_fields})
     return dict(template=offline.OfflineConfig(**{k: v for k, v in kw.items() if k in run_fields}), settings=settings)
+
+
+def hopper_dataset(T=400, seed=0):
+    """A synthetic Hopper-shaped dataset (11 states, 3 actions) with the metadata the offline protocol reads."""
+    F, rng = np.float32, np.random.default_rng(seed)
+    ds = {"observations": 0.1 * rng.normal(size=(T, 11)).astype(F), "actions": rng.uniform(-1, 1, (T, 3)).astype(F),
+          "rewards": rng.normal(size=T).astype(F), "next_observations": 0.1 * rng.normal(size=(T, 11)).astype(F),
+          "terminals": rng.random(T) < 0.05, "risky": rng.random(T) < 0.3}
+    ds["metadata"] = {"name": "hopper-medium", "env_id": "Hopper-v5", "size": T, "horizon": 500,
+                      "risk": {"index": 1, "threshold": 0.1, "two_sided": True, "name": "pitch"}}
+    return ds

@@ -141,7 +141,7 @@ def _main(argv=None) -> int:
     return 0
 
 
-HOW = ("workers", "checkpoint_every", "population", "out")   # how a sweep runs, not which runs it reports
+HOW = ("workers", "checkpoint_every", "population", "share_critic_first", "out")   # how a sweep runs, not what
 
 
 def sweep_dict(cfg: SweepConfig) -> dict:

@@ -17,7 +17,7 @@ from tinyoraac.lib.chunked_adam import ChunkedAdam
 from tinyoraac.training import checkpoint, loop, population, population_offline
 from tinyoraac.utils import DivergenceError, TrainingInterrupted
 
-from conftest import sweep_of  # tests/conftest.py
+from conftest import hopper_dataset, sweep_of  # tests/conftest.py
 
 F = np.float32
 S, A, T = 3, 2, 300
@@ -155,17 +155,6 @@ def test_a_diverged_seed_stops_as_alone_and_the_others_go_on(tiny, tmp_path):
 
 
 # ------------------------------------------------------------------------------------------ runs and the sweep
-def hopper_dataset(T=400, seed=0):
-    """A synthetic Hopper-shaped dataset (11 states, 3 actions) with the metadata the offline protocol reads."""
-    rng = np.random.default_rng(seed)
-    ds = {"observations": 0.1 * rng.normal(size=(T, 11)).astype(F), "actions": rng.uniform(-1, 1, (T, 3)).astype(F),
-          "rewards": rng.normal(size=T).astype(F), "next_observations": 0.1 * rng.normal(size=(T, 11)).astype(F),
-          "terminals": rng.random(T) < 0.05, "risky": rng.random(T) < 0.3}
-    ds["metadata"] = {"name": "hopper-medium", "env_id": "Hopper-v5", "size": T, "horizon": 500,
-                      "risk": {"index": 1, "threshold": 0.1, "two_sided": True, "name": "pitch"}}
-    return ds
-
-
 SMALL = dict(steps=12, eval_every=6, eval_episodes=2, final_episodes=2, data_size=400,
              agent=dict(batch_size=16, vae_hidden=[8], actor_hidden=[8], critic_width=8))
 DROP = ("runtime_s", "population")

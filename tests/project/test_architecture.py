@@ -35,7 +35,7 @@ LAYERS = {
     7: ["tinyoraac.experiments", "tinyoraac.experiments.algorithms", "tinyoraac.experiments.offline",
         "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
         "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.experiments.cluster",
-        "tinyoraac.experiments.results", "tinyoraac.experiments.fidelity",
+        "tinyoraac.experiments.results", "tinyoraac.experiments.fidelity", "tinyoraac.experiments.critic_first",
         "tinyoraac.coursework"],
     8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
         "tinyoraac.owcpg", "tinyoraac.behavior", "tinyoraac.fidelity"],                                                    # commands

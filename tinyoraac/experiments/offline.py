@@ -131,7 +131,7 @@ def run(cfg: OfflineConfig, out: str | Path | None = None, dataset: dict | None 
         results["selected"] = results["final"] = {"cvar_0.1": est["cvar_0.1"]["mean"], "mean": est["mean"]["mean"],
                                                   "duration": float(horizon), "estimate": est}
     else:
-        history = _training_run(cfg, out, ds, checkpoint_every, resume).train(name=algo.label)
+        history = training_run(cfg, out, ds, checkpoint_every, resume).train(name=algo.label)
         _select_and_evaluate(cfg, out, ds, history, results)
     results["runtime_s"] = time.time() - t0
     if out is not None:
@@ -154,7 +154,7 @@ def run_population(cfgs: list, outs: list, dataset: dict | None = None, checkpoi
     if len({(c.dataset, c.data_size, c.data_seed, ALGORITHMS[c.algo].agent) for c in cfgs}) > 1:
         raise TinyOraacError("the runs of a population need one dataset and one agent")
     ds = dataset if dataset is not None else data.load(first.dataset, size=first.data_size, seed=first.data_seed)
-    runs = [_training_run(c, o, ds, checkpoint_every, resume) for c, o in zip(cfgs, outs)]
+    runs = [training_run(c, o, ds, checkpoint_every, resume) for c, o in zip(cfgs, outs)]
     histories = population_offline.train(runs, name="/".join(dict.fromkeys(c.label for c in cfgs)))
     share, out_list, failed = (time.time() - t0) / len(cfgs), [], []
     for cfg, out, history in zip(cfgs, outs, histories):
@@ -183,7 +183,7 @@ def _results(cfg: OfflineConfig, ds: dict) -> dict:
                                                                      ("name", "env_id", "risk", "size")}}
 
 
-def _training_run(cfg: OfflineConfig, out, ds: dict, checkpoint_every: int, resume) -> loop.Run:
+def training_run(cfg: OfflineConfig, out, ds: dict, checkpoint_every: int, resume) -> loop.Run:
     """The ``loop.Run`` of ``cfg``: its evaluations, checkpoints in ``out`` (``run.json`` written), resumed if
     asked; a checkpoint of other settings starts afresh (``resume="auto"``, with a message) or is an error."""
     def evaluate_fn(act_fn):

@@ -25,7 +25,7 @@ from ..lib.fields import setting
 from ..metrics import mean_std
 from ..training import checkpoint
 from ..utils import TinyOraacError, check_seeds
-from . import offline
+from . import critic_first, offline
 from .algorithms import ALGORITHMS, default_lam
 
 PAPER = json.loads((Path(__file__).parent / "paper_tables.json").read_text())["table1_offline_mujoco"]
@@ -72,6 +72,8 @@ class SweepConfig:
     checkpoint_every: int = setting(1000, "steps between a run's checkpoints, from which a stopped run continues",
                                     at_least=0)
     population: bool = setting(True, "train the seeds of a (dataset, row) as one population (same numbers)")
+    share_critic_first: bool = setting(True, "train the critic-first phase once for rows that differ only in their "
+                                             "distortion (same numbers)")
     out: str = setting("runs/table", "where the runs, table.md and table.json go")
 
     def __post_init__(self):
@@ -91,7 +93,7 @@ def run(cfg: SweepConfig, executor: cf.Executor | None = None, log=print) -> dic
     for name in dict.fromkeys(c.dataset for _, c, _ in jobs):  # once, here, rather than in every worker at once
         data.load(name, size=cfg.run.data_size, seed=cfg.run.data_seed)
     sweep(jobs, cfg.workers, executor=executor, log=log, checkpoint_every=cfg.checkpoint_every,
-          population=cfg.population)
+          population=cfg.population, share_critic_first=cfg.share_critic_first)
     return collect(current(jobs))
 
 
@@ -215,29 +217,37 @@ def make_jobs(datasets, rows, seeds, out, lambdas=(None,), template: offline.Off
 
 
 def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log=print,
-          checkpoint_every: int = 1000, population: bool = True) -> list:
+          checkpoint_every: int = 1000, population: bool = True, share_critic_first: bool = True) -> list:
     """Run the jobs not yet done; returns the folders of all jobs. Workers use one BLAS thread each.
 
     Every run saves a checkpoint every ``checkpoint_every`` steps, from which a run stopped with its worker
     continues (bit for bit the uninterrupted run) when the sweep, or the executor, runs it again. With
-    ``population`` the seeds of a (dataset, row) train as one population (``populations``; the same numbers and
-    files), else each run alone. Ctrl-C or one job interrupted stops all local jobs as one run (``process.Pool``)."""
+    ``share_critic_first`` the critic-first phase of runs that differ only in distortion is trained once and
+    forked first (``critic_first.py``); with ``population`` the seeds of a (dataset, row) then train as one
+    population (``populations``); the same numbers and files either way. Ctrl-C or one job interrupted stops
+    all local jobs as one run (``process.Pool``)."""
     todo = [(cfg, folder, checkpoint_every) for _, cfg, folder in jobs if not is_done(folder, cfg)]
+    phases = critic_first.twins([(cfg, folder) for cfg, folder, _ in todo]) if share_critic_first else []
     units = populations(todo, workers) if population else [[job] for job in todo]
     where = f"{workers} worker(s)" if executor is None else getattr(executor, "description", "the given executor")
     log(f"{len(jobs)} runs: {len(jobs) - len(todo)} already done, {len(todo)} to run on {where}"
-        + (f" as {len(units)} jobs (populations of seeds)" if len(units) < len(todo) else ""))
-    todo = units                    # the units of work: a population of seeds, or one run
-    if todo and executor is None and workers <= 1:
-        for i, job in enumerate(todo):
-            log(f"[{i + 1}/{len(todo)}] {_run_unit(job)}")
-    elif todo:
+        + (f" as {len(units)} jobs (populations of seeds)" if len(units) < len(todo) else "")
+        + (f"; first the critic-first phase once for {sum(map(len, phases))} of them ({len(phases)} jobs)"
+           if phases else ""))
+    stages = [[(_run_phase, (group, checkpoint_every)) for group in phases],   # the forks before the runs
+              [(_run_unit, (unit,)) for unit in units]]
+    if executor is None and workers <= 1:
+        for stage in stages:
+            for i, (fn, args) in enumerate(stage):
+                log(f"[{i + 1}/{len(stage)}] {fn(*args)}")
+    elif any(stages):
         process.one_blas_thread(force=True)  # inherited by the spawned workers before they import NumPy
         own, ex = executor is None, executor or process.Pool(workers)
         try:
-            futures = [ex.submit(_run_unit, job) for job in todo]
-            for i, f in enumerate(cf.as_completed(futures)):
-                log(f"[{i + 1}/{len(todo)}] {f.result()}")
+            for stage in stages:
+                futures = [ex.submit(fn, *args) for fn, args in stage]
+                for i, f in enumerate(cf.as_completed(futures)):
+                    log(f"[{i + 1}/{len(stage)}] {f.result()}")
         except KeyboardInterrupt:  # Ctrl-C here, or a job interrupted: in the pool, all save and stop, none starts
             if own:
                 ex.stop()
@@ -246,6 +256,11 @@ def sweep(jobs: list, workers: int = 2, executor: cf.Executor | None = None, log
             if own:
                 ex.shutdown(cancel_futures=True)
     return [folder for _, _, folder in jobs]
+
+
+def _run_phase(group: list, checkpoint_every: int) -> str:
+    """One critic-first phase for a group of runs (``critic_first.share``), in whichever process ran it."""
+    return critic_first.share(group, checkpoint_every=checkpoint_every)
 
 
 def finished(jobs: list):
