@@ -170,16 +170,17 @@ def test_a_distortion_file_is_executed_once_however_many_configs_pass_it_on(tmp_
     path = tmp_path / "my_risk.py"
     path.write_text(f"open({str(ran)!r}, 'a').write('x')\n\ndef beta(u, alpha=0.2):\n    return alpha * u\n")
     spec = f"{path}:beta:alpha=0.3"
-    cfg = offline.OfflineConfig(algo="oraac", distortion=spec)
-    agent_cfg = cfg.agent_config()
-    assert ran.read_text() == "x" and agent_cfg.distortion is cfg.distortion
-    assert cfg.resolved()["distortion"] == agent_cfg.to_dict()["distortion"] == spec
-    run = car.CarConfig(distortion=spec).run_config("raac", 0)
-    assert car.agent_config(run).distortion is run.distortion and ran.read_text() == "xx"   # a second spec string
+    cfg = offline.OfflineConfig(algo="oraac", settings={"distortion": spec})
+    agent_cfg = cfg.agent
+    assert ran.read_text() == "x"
+    assert cfg.to_dict()["agent"]["distortion"] == agent_cfg.to_dict()["distortion"] == spec
+    car_config = car.CarConfig(distortion=spec)
+    run = car_config.run_config("raac", 0)
+    assert run.agent.distortion is car_config.distortion and ran.read_text() == "xx"        # a second spec string
     (name,) = table.distortion_rows([spec])
     try:
         jobs = table.make_jobs(["hopper-medium", "walker2d-medium"], [name], 3, tmp_path / "sweep")
         assert len(jobs) == 6 and ran.read_text() == "xxx"                                  # once for the row
-        assert {job[1].resolved()["distortion"] for job in jobs} == {spec}
+        assert {job[1].to_dict()["agent"]["distortion"] for job in jobs} == {spec}
     finally:
         del table.ROWS[name]
