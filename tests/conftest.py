@@ -39,6 +39,21 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: -seconds(item))                  # stable: the others keep their order
 
 
+@pytest.fixture(scope="session")
+def hopper_cache(tmp_path_factory):
+    """A cache holding a small hopper-medium dataset (20k transitions, seed 0) for runs on the command line."""
+    from tinyoraac import data
+    folder = tmp_path_factory.mktemp("hopper-cache")
+    ds = data.make("hopper-medium", size=20_000, seed=0, verbose=False)
+    data.save(ds, data.dataset_path("hopper-medium", 20_000, 0, folder / "datasets"))
+    return folder
+
+
+def cli_env(cache) -> dict:
+    """The environment of a command run in a subprocess on ``cache``: quiet, one BLAS thread."""
+    return {**os.environ, "TINYORAAC_CACHE": str(cache), "TINYORAAC_QUIET": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+
 def tiny_dataset(T: int = 300, S: int = 3, A: int = 2) -> dict:
     """A random offline dataset of ``T`` steps, ``S`` observations, ``A`` actions (float32), seed 0: the loop's."""
     F = np.float32

@@ -1,8 +1,10 @@
-"""The reliability catalogue, continued (``tests/end_to_end/test_reliability.py`` is its first part): the edges of the command
-line a newcomer meets in the first hour. A reader that leaves a pipe early, a report of nothing, a report of runs
-made with other settings, a finished run and ``--out``, a batch larger than the dataset, ``python -m tinyoraac``,
-one style of help and ``behavior train``'s default folder. Beside them: the car's ``render_mode`` and the Minari
-export's ``--force`` and loading hint in ``tests/components/test_interop.py``, a wrong formula graded in seconds in
+"""The reliability catalogue, continued (its first part: ``test_bad_input_offline_table.py`` here,
+``tests/components/test_bad_datasets.py``, ``tests/components/test_checkpoints_and_files.py`` and
+``tests/end_to_end/test_interruptions.py``): the edges of the command line a newcomer meets in the first hour. A
+reader that leaves a pipe early, a report of nothing, a report of runs made with other settings, a finished run and
+``--out``, a batch larger than the dataset, ``python -m tinyoraac``, one style of help and ``behavior train``'s
+default folder. Beside them: the car's ``render_mode`` and the Minari export's ``--force`` and loading hint in
+``tests/components/test_interop.py``, a wrong formula graded in seconds in
 ``tests/end_to_end/test_coursework_wrong.py``.
 """
 import json
