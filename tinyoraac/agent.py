@@ -10,10 +10,10 @@ An agent is an :class:`Agent`, a name, a config class and three functions:
 ``"g"`` (B,), each sample's bootstrap discount (n-step returns); ``metrics`` are the update's losses and the mean
 Bellman target, as NumPy numbers (the loops record them as floats). The agents: ``oraac.AGENT`` (O-RAAC, O-D4PG,
 RAAC and VAE by configuration), ``baselines.wcpg.AGENT`` (WCPG; O-WCPG with ``use_vae``), ``baselines.bear.AGENT``.
-Loops take an agent and a config and name no agent: ``training.loop.train(agent, config, dataset, ...)`` offline
-(every agent's ``train`` is that), ``training.online.train(agent, config, online_config, make_env, ...)`` on an
-environment, ``training.population.train`` for seeds in lockstep (of agents whose config's ``trains_alone()`` is
-None).
+Loops take an agent and a config and name no agent: ``training.loop.train(agent, config, dataset, ...)`` offline,
+``training.online.train(agent, online_config, make_env, ...)`` on an environment (``online_config.agent`` is the
+agent's config), ``training.population.train`` for seeds in lockstep (of agents whose config's ``trains_alone()``
+is None).
 
 Configs share :class:`AgentConfig` (the fields of every agent: seed, γ, μ, learning rates, batch, networks, the
 loop's budget); agents with O-RAAC's actor (``tinyoraac.actor``) extend :class:`PerturbationConfig`.

@@ -151,7 +151,7 @@ def update(state: TrainState, batch: dict, rng: np.random.Generator) -> tuple[Tr
     """
     cfg, p = state.config, state.params
     s, a, r, s_next, d = batch["s"], batch["a"], batch["r"], batch["s2"], batch["d"]
-    B = cfg.batch_size                        # the batch's size: the loops sample batches of this many
+    B = cfg.batch_size                        # B, transitions per update (Algorithm 1's minibatch)
     metrics = {}
 
     # 1. VAE step: φ ← φ − η∇L_VAE(φ) (eq. 10), the imitation learner of the behaviour policy

@@ -225,22 +225,6 @@ def uniform(rng, shape) -> np.ndarray:
     return rng.uniform(size=shape).astype(np.float32)
 
 
-# The domains a config's settings are checked against (``check_fields``): (what the message says, the test).
-POSITIVE, NONNEGATIVE = ("> 0", lambda x: x > 0), ("≥ 0", lambda x: x >= 0)
-UNIT, OPEN_UNIT = ("in [0, 1]", lambda x: 0 <= x <= 1), ("in (0, 1]", lambda x: 0 < x <= 1)
-
-
-def check_fields(config, counts=(), domains=None, what: str = "setting") -> None:
-    """Refuse ``config`` unless every field in ``counts`` is ≥ 1 and every field of ``domains`` ({name:
-    (description, test)}) passes its test: a :class:`TinyOraacError` naming the field, its domain and its value."""
-    for name in counts:
-        if getattr(config, name) < 1:
-            raise TinyOraacError(f"the {what} {name} must be at least 1, got {getattr(config, name)}")
-    for name, (allowed, ok) in (domains or {}).items():
-        if not ok(getattr(config, name)):
-            raise TinyOraacError(f"the {what} {name} must be {allowed}, got {getattr(config, name)}")
-
-
 def check_seeds(seeds) -> None:
     """Refuse a list of training seeds unless it has at least one, each a number ≥ 0 given once."""
     seeds = list(seeds)

@@ -47,10 +47,6 @@ LAYERS = {
 NOT_ON = {5: {4}, 6: {4}}
 LAYER_NAMES = {9: "the package (import tinyoraac)", 0: "base and toolkit", 2: "learning core (the paper)", 3: "agent kit", 4: "agents",
                5: "loops and datasets", 6: "plots", 7: "experiments", 8: "commands"}
-# No circle is left (the dataset files' went when they moved into the data/ package).
-KNOWN_CIRCLES: list = []
-# Files that are still over the length limit, and why (none now).
-LONG_FILES: dict = {}
 
 
 def modules() -> dict:
@@ -164,8 +160,8 @@ def test_folders_follow_the_layers():
     assert by_folder["training"] == {5} and by_folder["baselines"] == {4}
 
 
-def test_no_import_circles_but_the_known_ones():
-    assert [c for c in cycles(graph()) if c not in KNOWN_CIRCLES] == []
+def test_no_import_circles():
+    assert cycles(graph()) == []
 
 
 # The names modules had before the package had folders (``wcpg`` is ``baselines.wcpg`` now): no alias keeps them
@@ -277,7 +273,7 @@ MAX_LINES = 400   # a file a reader takes in at one sitting
 def test_every_file_is_read_in_one_sitting():
     long = {str(p.relative_to(ROOT.parent)): n for p in ROOT.rglob("*.py")
             if (n := len(p.read_text().splitlines())) > MAX_LINES}
-    assert set(long) <= set(LONG_FILES), (
+    assert not long, (
         f"over {MAX_LINES} lines: {long}. Split such a file by meaning, into modules that each say one thing, "
         "rather than squeezing lines together to fit")
 
