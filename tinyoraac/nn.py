@@ -8,7 +8,7 @@ but some autograd gradient rules silently build float64 arrays: the vjp of ``np.
 count, and those of ``np.maximum`` / ``np.where`` build float64 masks. The differentiated code in tinyoraac
 therefore uses upcast-safe forms only: :func:`mean` (sum / size) instead of ``np.mean``, :func:`relu` (a
 primitive whose gradient we wrote) instead of ``np.maximum``, boolean masks multiplied in instead of
-``np.where``; and never ``np.float64`` constants. ``tests/test_losses.py`` traces the dtype of every value.
+``np.where``; and never ``np.float64`` constants. ``tests/math/test_losses.py`` traces the dtype of every value.
 
 Autograd's rules for differentiated code: no in-place assignment (``a[i] = ...``, ``a += b``), no ``A.dot(B)``
 (use ``A @ B``). Code that is *not* differentiated (Adam, Polyak) is in place for speed.
@@ -149,7 +149,7 @@ class Adam:
     parameters in place, one leaf at a time. The moments m, v are pytrees shaped like the parameters.
 
     The agents train with ``lib/chunked_adam.py``'s ``ChunkedAdam``, a subclass that gives these numbers bit for
-    bit, faster on large networks (``tests/test_nn.py`` compares the two).
+    bit, faster on large networks (``tests/math/test_nn.py`` compares the two).
     """
 
     def __init__(self, params, lr: float, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8):

@@ -1,6 +1,6 @@
 """The grader's behaviour check: a one-step "risky bandit" on which a risk-averse β must make O-RAAC play safe.
 
-The offline problem (the same one as ``tests/test_oraac.py``, rebuilt here so the grader needs no tests):
+The offline problem (the same one as ``tests/components/test_oraac.py``, rebuilt here so the grader needs no tests):
 the action a ∈ [−1, 1] sets w = (a + 1)/2 ∈ [0, 1], the share put on a risky lever, and
 
     r = 1 + 0.1·ε + w·(X − 1),   ε ~ N(0, 1),   X = 3 w.p. 0.9, −8 w.p. 0.1.

@@ -37,7 +37,8 @@ from ..utils import TinyOraacError
 
 ENV_IDS = {"halfcheetah": "HalfCheetah-v5", "hopper": "Hopper-v5", "walker2d": "Walker2d-v5"}
 HORIZONS = {"halfcheetah": 200, "hopper": 500, "walker2d": 500}
-# Where the risk variable sits in the v5 observation (checked against qpos / qvel in tests/test_mujoco_env.py).
+# Where the risk variable sits in the v5 observation (checked against qpos / qvel in
+# tests/components/test_mujoco_env.py).
 # obs = [qpos[1:], qvel]: the forward velocity qvel[0] follows the nq − 1 positions; the pitch is qpos[2].
 VELOCITY_INDEX = {"halfcheetah": 8, "hopper": 5, "walker2d": 8}
 PITCH_INDEX = 1      # Hopper, Walker2d: obs[1] = qpos[2], the torso pitch

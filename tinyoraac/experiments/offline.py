@@ -2,7 +2,7 @@
 
 The command is ``python -m tinyoraac.offline`` (``tinyoraac/offline.py``).
 
-The evaluation protocol (Appendix "MuJoCo"), stated once here and tested in ``tests/test_offline.py``:
+The evaluation protocol (Appendix "MuJoCo"), stated once here and tested in ``tests/end_to_end/test_offline.py``:
   * every ``eval_every`` gradient steps the deterministic policy runs ``eval_episodes`` (20) episodes of the
     stochastic-reward environment, batched (``evaluate.rollouts``: one policy call per time step for all of
     them), on the same episode seeds at every checkpoint, so that checkpoints are compared on equal terms;

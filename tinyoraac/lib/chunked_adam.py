@@ -9,7 +9,7 @@ glibc's default allocator settings; ``benchmarks/profile_oraac.py``). Its moment
 two flat vectors (``_m``, ``_v``), so that a chunk is a slice of one array.
 
 Every element gets the same operations in the same order as in ``nn.Adam``, so parameters and moments are those of
-``nn.Adam`` bit for bit (``tests/test_nn.py``, over several steps and leaves smaller than, equal to and larger than
+``nn.Adam`` bit for bit (``tests/math/test_nn.py``, over several steps and leaves smaller than, equal to and larger than
 a chunk). ``agent.new_state`` gives every agent one per network, and the populations stack them
 (``training/population.py``); ``state`` and ``load_state`` (checkpoints) are ``nn.Adam``'s.
 """

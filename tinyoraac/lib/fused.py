@@ -5,7 +5,7 @@ Fusing matmul, bias and ReLU makes one node and one output array instead of four
 (B, N, d) quantile embedding of the critic; x is multiplied as the rows of one matrix (M, n_in) in a single BLAS
 call. The layer enters whole and its gradient is the dict ``{"W": dW, "b": db}``, so autograd does not trace the
 look-ups ``layer["W"]`` and ``layer["b"]``, each a node of its own with a container gradient (a critic update
-about 15% faster). ``tests/test_nn.py`` checks it against finite differences and against the plain layer.
+about 15% faster). ``tests/math/test_nn.py`` checks it against finite differences and against the plain layer.
 
 It also serves a *population* (``training.population``: P networks trained as one): every leaf stacked on a new
 first axis, W (P, n_in, n_out) and b (P, n_out), and x (P, ..., n_in): agent p's inputs meet agent p's weights.

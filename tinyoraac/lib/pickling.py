@@ -8,7 +8,7 @@ A distortion is checked once, by the first config that receives it, and never ch
   rebuilt there by the class's ``rebuild`` (``distortions.get``: a file's function is loaded again in the worker),
   and a Python callable as the callable and its label.
 
-``tests/test_distortions.py`` checks both; the population and sweep tests send distortions to workers.
+``tests/math/test_distortions.py`` checks both; the population and sweep tests send distortions to workers.
 """
 from __future__ import annotations
 

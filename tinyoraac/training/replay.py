@@ -3,7 +3,7 @@
 ``sample`` draws B transitions uniformly and, for ``n_step`` = n > 1, replaces each 1-step reward by the n-step
 return along the agent's own actions: Σ_{k<m} γ^k r_{t+k}, bootstrapped with γ^m from row t+m−1's s', where
 m ≤ n stops at the episode's end and before the first prefix or warm-up action after t (``online``'s docstring
-gives the reasons). Vectorised over the n steps; ``tests/test_online.py`` checks it against a plain loop.
+gives the reasons). Vectorised over the n steps; ``tests/components/test_online.py`` checks it against a plain loop.
 """
 from __future__ import annotations
 
