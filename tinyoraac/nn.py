@@ -101,6 +101,15 @@ defvjp(relu, lambda ans, x: lambda g: g * (ans > 0))
 
 
 @primitive
+def softplus(x):
+    """log(1 + eˣ), overflow-free (``np.logaddexp``); its gradient is the sigmoid σ(x) = ½(1 + tanh(x/2)), float32."""
+    return np.logaddexp(np.zeros((), x.dtype), x)
+
+
+defvjp(softplus, lambda ans, x: lambda g: g * (0.5 * (1 + np.tanh(0.5 * x))).astype(x.dtype))
+
+
+@primitive
 def tanh(x):
     """np.tanh, whose gradient is autograd's own g / cosh(x)² (the same numbers), without its overflow warning:
     cosh² overflows to inf for |x| > 44 in float32, and g / inf = 0 is the right limit of a saturated tanh."""

@@ -86,3 +86,73 @@ def test_config_errors_are_helpful():
         wcpg.Config.preset("cpu", "wcgp")
     with pytest.raises(TinyOraacError, match="alpha"):
         wcpg.Config(alpha=0.0)
+
+
+# ------------------------------------------------------------------------------------------ the variance critic
+def test_softplus_is_log1p_exp_and_keeps_float32_gradients():
+    from tinyoraac import nn
+    x = np.array([-30.0, -2.0, 0.0, 1.5, 40.0], F)
+    np.testing.assert_allclose(nn.softplus(x), np.logaddexp(0.0, x.astype(np.float64)), rtol=1e-6, atol=1e-12)
+    g = autograd.grad(lambda z: np.sum(nn.softplus(z)))(x)
+    np.testing.assert_allclose(g, 1 / (1 + np.exp(-x.astype(np.float64))), rtol=1e-5, atol=1e-12)  # the sigmoid
+    assert g.dtype == np.float32
+
+
+def test_variance_targets_hand_worked():
+    r, q_sa, q2, v2 = (np.array([2.0, 2.0], F), np.array([4.0, 1.0], F), np.array([3.0, 3.0], F),
+                       np.array([8.0, 8.0], F))
+    y = wcpg.variance_targets(r, np.array([0.0, 1.0], F), q_sa, q2, v2, gamma=0.5)
+    # live: δ = 2 + 0.5·3 − 4 = −0.5, y = 0.25 + 0.25·8 = 2.25; terminal: δ = 2 − 1 = 1, y = 1
+    np.testing.assert_allclose(y, [2.25, 1.0])
+
+
+def test_the_variance_critic_learns_a_bernoulli_rewards_std():
+    st, rng = _state(lr_critic=3e-3, variance="critic"), np.random.default_rng(1)
+    assert set(st.params["critic"]) == {"q", "v"}
+    for _ in range(600):                                 # one-step episodes: r = −1 with prob 0.2, else 0
+        batch = {"s": rng.normal(size=(64, 2)).astype(F), "a": rng.uniform(-1, 1, (64, 1)).astype(F),
+                 "r": -(rng.random(64) < 0.2).astype(F), "s2": np.zeros((64, 2), F), "d": np.ones(64, F)}
+        wcpg.update(st, batch, rng)
+    mu, sd = wcpg.gaussian(st, rng.normal(size=(200, 2)), rng.uniform(-1, 1, (200, 1)))
+    assert abs(np.mean(mu) + 0.2) < 0.05 and abs(np.mean(sd) - 0.4) < 0.08, (np.mean(mu), np.mean(sd))
+
+
+def _evaluate_chain(variance: str, steps: int = 6000, seed: int = 0):
+    """Policy evaluation of a 12-step chain of fines, k = 0..11: r_k = −0.25 with probability 0.2 (the car's fine
+    of 25 in its 0.01 reward units), terminal after k = 11, γ = 0.99. Trained with the module's own targets and
+    loss; returns Q and σ² at every k, (12,) each."""
+    from tinyoraac import nn
+    rng, gamma, K = np.random.default_rng(seed), 0.99, 12
+    critic = wcpg.init_moments(rng, 1, 1, 32, variance)
+    target, opt = nn.tree_copy(critic), nn.Adam(critic, 3e-3)
+    obs = lambda k: (k / K).astype(F)[:, None]                                   # (B, 1) the step as a state
+    zero = np.zeros((128, 1), F)
+    for _ in range(steps):
+        k = rng.integers(0, K, 128)
+        s, s2, d = obs(k), obs(k + 1), (k == K - 1).astype(F)
+        r = (-0.25 * (rng.random(128) < 0.2)).astype(F)
+        q2, m2 = wcpg.moments(target, s2, zero)
+        y_q, y_m = wcpg.bellman_targets(r, d, q2, m2, gamma)
+        if variance == "critic":
+            y_m = wcpg.variance_targets(r, d, wcpg.moments(target, s, zero)[0], q2, m2, gamma)
+        nn.adam_step(opt, critic, wcpg.critic_loss, s, zero, y_q, y_m)
+        nn.polyak(target, critic, 0.05)
+    q, second = wcpg.moments(critic, obs(np.arange(K)), np.zeros((K, 1), F))
+    return q, wcpg.variance_of(critic, q, second)
+
+
+def test_the_variance_critic_learns_a_binomial_returns_variance():
+    """The discounted return from step k is −0.25 Σ_{j≥k} γ^{j−k} B_j, B_j ~ Bernoulli(0.2): exactly mean
+    −0.05 Σ γ^i and variance 0.25² · 0.16 · Σ γ^{2i} (i < 12 − k). A Monte Carlo of 200,000 chains agrees with that
+    closed form, and the variance critic with both, within 15 % at every step."""
+    gamma, K = 0.99, 12
+    n = K - np.arange(K)                                                       # steps left
+    mean = np.array([-0.05 * sum(gamma ** i for i in range(m)) for m in n])
+    var = np.array([0.0625 * 0.16 * sum(gamma ** (2 * i) for i in range(m)) for m in n])
+    fines = np.random.default_rng(5).random((200_000, K)) < 0.2
+    G0 = -0.25 * (fines * gamma ** np.arange(K)).sum(1)
+    assert abs(G0.mean() - mean[0]) < 0.003 and abs(G0.var() / var[0] - 1) < 0.02    # the closed form, checked
+    q, v = _evaluate_chain("critic")
+    np.testing.assert_allclose(q, mean, atol=0.03)
+    np.testing.assert_allclose(v, var, rtol=0.15)
+    assert np.all(v > 10 * wcpg.VAR_FLOOR)                                       # never at the floor

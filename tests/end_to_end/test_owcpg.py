@@ -32,29 +32,32 @@ def test_gaussian_cvar_is_mu_minus_sigma_phi_over_alpha_by_monte_carlo():
 
 
 # ------------------------------------------------------------------------------------------ the O-WCPG losses
-def _losses(dtype):
+def _losses(dtype, variance="moments"):
     rng = np.random.default_rng(0)
     cast = lambda t: nn.tree_map(lambda z: np.asarray(z, dtype), t)
-    c = cast(wcpg.init_moments(rng, S, A, width=6))
+    c = cast(wcpg.init_moments(rng, S, A, width=6, variance=variance))
     pi = cast(actor.init_actor(rng, S, A, hidden=(6,), perturbation=True))
     x = {k: np.asarray(v, dtype) for k, v in dict(
         s=rng.normal(size=(B, S)), a=rng.uniform(-0.9, 0.9, (B, A)), y_q=rng.normal(size=B),
         y_m=rng.uniform(1, 2, size=B), b=rng.uniform(-0.8, 0.8, (B, A)), low=LOW, high=HIGH).items()}
     # raise M so that σ² = M − Q² is above the floor at the point of the check (the clip is not differentiable)
-    c["m"][-1]["b"] = c["m"][-1]["b"] + np.asarray(5.0, dtype)
+    if variance == "moments":
+        c["m"][-1]["b"] = c["m"][-1]["b"] + np.asarray(5.0, dtype)
     return {"critic": (lambda p: wcpg.critic_loss(p, x["s"], x["a"], x["y_q"], x["y_m"]), c),
             "actor": (lambda p: wcpg.actor_loss(p, c, x["s"], x["b"], 0.1, 0.25, x["low"], x["high"]), pi)}
 
 
+@pytest.mark.parametrize("variance", ["moments", "critic"])
 @pytest.mark.parametrize("name", ["critic", "actor"])
-def test_gradients_match_finite_differences(name):
-    loss, params = _losses(np.float64)[name]
+def test_gradients_match_finite_differences(name, variance):
+    loss, params = _losses(np.float64, variance)[name]
     check_grads(loss, modes=["rev"], order=1)(params)
 
 
+@pytest.mark.parametrize("variance", ["moments", "critic"])
 @pytest.mark.parametrize("name", ["critic", "actor"])
-def test_float32_is_kept_in_forward_and_backward(name):
-    loss, params = _losses(np.float32)[name]
+def test_float32_is_kept_in_forward_and_backward(name, variance):
+    loss, params = _losses(np.float32, variance)[name]
     assert_float32_throughout(loss, params, name, min_values=10)
 
 
