@@ -174,9 +174,9 @@ def _critic_only(dataset: str, steps: int, overrides: dict, gamma=None):
     for item in overrides:
         key, value = item.split("=", 1)
         agent[key] = type(getattr(fields, key))(float(value) if isinstance(getattr(fields, key), (int, float)) else value)
-    cfg = OfflineConfig(dataset=dataset, algo="oraac", steps=steps, lam=0.1, agent=agent)
+    cfg = OfflineConfig(dataset=dataset, algo="oraac", settings={"steps": steps, "lam": 0.1, **agent})
     ds = data.load(dataset)
-    return loop.Run(oraac.AGENT, cfg.agent_config(), ds), ds
+    return loop.Run(oraac.AGENT, cfg.agent, ds), ds
 
 
 def one_step(datasets: list, steps: int, overrides: list) -> None:
