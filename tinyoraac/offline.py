@@ -35,7 +35,7 @@ OPTIONS = [f.name for f in dataclasses.fields(OfflineConfig) if f.name not in ("
 AGENT_OPTIONS = ["steps", "eval_every", "lam", "distortion"]   # the agent's fields with options of their own
 # --quick: a pipeline check in seconds on the dataset of ``data make NAME --quick``; options given win over it
 QUICK = dict(data_size=QUICK_SIZE, eval_episodes=3, final_episodes=5)
-QUICK_AGENT = dict(steps=300, eval_every=100)                   # 3 evaluations (an agent's; the behaviour has none)
+QUICK_AGENT = dict(steps=300)                                   # with 3 evaluations (an agent's; the behaviour has none)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -81,8 +81,8 @@ def setup(argv=None) -> tuple[OfflineConfig, Path, argparse.Namespace]:
         agent = {**cli.given(a, oraac.Config, AGENT_OPTIONS),
                  **cli.settings(a.set, config_class(algo), what=f"a setting of {algo}'s Config")}
         if a.quick and ALGORITHMS[algo].agent is not None:
-            agent = {**QUICK_AGENT, **({"eval_every": max(1, agent["steps"] // 3)} if "steps" in agent else {}),
-                     **agent}
+            steps = agent.get("steps", QUICK_AGENT["steps"])
+            agent = {**QUICK_AGENT, "eval_every": max(1, steps // 3), **agent}
         if a.resume:
             if a.out is None:
                 raise cli.UsageError("--resume continues the run saved in --out: give --out DIR")

@@ -111,30 +111,30 @@ def _value(v) -> str:
         else str(v).replace("/", "_")
 
 
-def variant(settings: dict) -> dict:
-    """The settings of a job that make it a variant of its row (all but ``BUDGET_SETTINGS``), by name."""
-    return {k: v for k, v in sorted(settings.items()) if k not in BUDGET_SETTINGS}
+def variant(row: str, cfg: offline.OfflineConfig) -> tuple:
+    """``(λ or None, {key: value})``: what makes a job a variant of its row, from its agent settings: the λ of a λ
+    sweep, and the sweep's other settings (those that are not the row's own, and not ``BUDGET_SETTINGS``)."""
+    own = ROWS[row].get("settings", {})
+    rest = {k: v for k, v in sorted(cfg.settings.items()) if k not in own and k != "lam" and k not in BUDGET_SETTINGS}
+    return cfg.settings.get("lam"), rest
 
 
-def job_dir(out: Path, cfg: offline.OfflineConfig, row: str, lam: float | None = None,
-            settings: dict | None = None) -> Path:
+def job_dir(out: Path, cfg: offline.OfflineConfig, row: str) -> Path:
     """``OUT/<dataset>/<row>[/lam<λ>][/<key><value>...]/seed<k>``.
 
-    A λ equal to the dataset's default is Table 1's own run; each ``--set`` agent setting (``settings``, but the
-    budget's) adds a folder, so a sweep of a setting never touches the runs of another."""
+    A λ equal to the dataset's default is Table 1's own run; each ``--set`` agent setting (but the budget's) adds
+    a folder, so a sweep of a setting never touches the runs of another."""
+    lam, rest = variant(row, cfg)
     lam = "" if lam is None or lam == default_lam(cfg.dataset) else f"/lam{lam:g}"
-    sets = "".join(f"/{k}{_value(v)}" for k, v in variant(settings or {}).items())
+    sets = "".join(f"/{k}{_value(v)}" for k, v in rest.items())
     return Path(out) / cfg.dataset / f"{row}{lam}{sets}" / f"seed{cfg.seed}"
 
 
 def row_key(row: str, cfg: offline.OfflineConfig) -> str:
     """The table row of a job: ``ROW``, ``ROW λ=x`` for a λ run, plus `` key=value`` per agent setting of the
-    sweep (those of ``cfg.settings`` that are not the row's own)."""
-    own = ROWS[row].get("settings", {})
-    lam = cfg.settings.get("lam")
-    rest = {k: v for k, v in cfg.settings.items() if k not in own and k != "lam"}
-    return row + ("" if lam is None else f" λ={lam:g}") + "".join(
-        f" {k}={_value(v)}" for k, v in variant(rest).items())
+    sweep (``variant``)."""
+    lam, rest = variant(row, cfg)
+    return row + ("" if lam is None else f" λ={lam:g}") + "".join(f" {k}={_value(v)}" for k, v in rest.items())
 
 
 def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
@@ -212,7 +212,7 @@ def make_jobs(datasets, rows, seeds, out, lambdas=(None,), template: offline.Off
                 for seed in seeds:
                     cfg = dataclasses.replace(template, dataset=name, algo=algo, seed=seed,
                                               settings={**sweep_settings, **own})
-                    jobs.append((row, cfg, job_dir(out, cfg, row, lam, sweep_settings)))
+                    jobs.append((row, cfg, job_dir(out, cfg, row)))
     return jobs
 
 
