@@ -36,7 +36,9 @@ import numpy as np
 CRITIC_FIRST = ["--set", "critic_first=3000", "--set", "eval_start=3000", "--set", "lr_critic=0.003"]
 CRITIC_FIRST_6K = ["--set", "critic_first=6000", "--set", "eval_start=6000", "--set", "lr_critic=0.003"]
 CRITIC_FIRST_9K = ["--set", "critic_first=9000", "--set", "eval_start=9000", "--set", "lr_critic=0.003"]
-RECIPES = {   # name: the flags of python -m tinyoraac.offline (Table 1's recipe is the default, no flag)
+# The study's recipes are flags on Table 1's previous recipe (--preset cpu-6k, given to every run), where it was made;
+# cf6k-lam0.1, with cf6k-lam0.05-la3e-5's λ and actor rate on Hopper, became the default (--preset cpu)
+RECIPES = {   # name: the flags of python -m tinyoraac.offline on top of --preset cpu-6k ("table1": none)
     "table1": [],
     "lr3e-3-20k": ["--steps", "20000", "--set", "lr_critic=0.003"],
     "cf3k": ["--steps", "9000", *CRITIC_FIRST],
@@ -61,7 +63,7 @@ def commands(run: Path, recipe: str, dataset: str, algo: str, seed: int) -> list
     """The three commands of one run: train and evaluate, then the check of both checkpoints."""
     py = [sys.executable, "-m"]
     return [py + ["tinyoraac.offline", "--dataset", dataset, "--algo", algo, "--seed", str(seed), "--out", str(run),
-                  *RECIPES[recipe]],
+                  "--preset", "cpu-6k", *RECIPES[recipe]],
             py + ["tinyoraac.fidelity", str(run)], py + ["tinyoraac.fidelity", str(run), "--which", "final"]]
 
 

@@ -59,12 +59,22 @@ class AgentConfig:
 
     # The presets every agent's own PRESETS extend (``preset`` merges them, this class's first):
     PRESETS = {
-        # Table 1's CPU recipe (docs/results.md, "The CPU budget"): 6,000 updates of a γ = 0.9 critic whose
-        # targets follow fast (μ = 0.05), at the agent's default sizes, evaluated 20 times (every steps / 20)
-        "cpu": dict(gamma=0.9, mu=0.05, steps=6_000, eval_every=300),
+        # Table 1's CPU recipe (docs/critic.md, "Which recipe"): 12,000 updates of a γ = 0.9 critic whose targets
+        # follow fast (μ = 0.05), at the agent's default sizes, evaluated every steps / 20 from the half on; the
+        # agents with O-RAAC's actor add a critic-first half (PerturbationConfig.PRESETS)
+        "cpu": dict(gamma=0.9, mu=0.05, steps=12_000, eval_every=600, eval_start=6_000),
+        # the previous Table 1 recipe: 6,000 updates, every one of them stepping the actor, evaluated every 300 from
+        # the start (docs/results.md's studies before the critic-first recipe were made with it: --preset cpu-6k)
+        "cpu-6k": dict(gamma=0.9, mu=0.05, steps=6_000, eval_every=300),
         # the paper's Appendix "Hyperparameters" (the agents add their network sizes)
         "paper": dict(gamma=0.99, mu=0.005, steps=200_000),
     }
+    # What a preset adds on one environment (the dataset's name up to its first "-"): preset -> environment ->
+    # settings, merged like PRESETS
+    ENVIRONMENTS = {}
+    # The points of a run's budget: a preset gives them as shares of its steps, so a config made from it with
+    # other steps gets the same shares of those (the cpu recipe's critic-first half at any --steps)
+    PHASES = ("critic_first", "eval_start")
     ALGOS = {}                                     # variants of the agent by name: overrides (the first: default)
 
     @classmethod
@@ -73,16 +83,24 @@ class AgentConfig:
         return list(dict.fromkeys(n for k in reversed(cls.__mro__) for n in vars(k).get("PRESETS", {})))
 
     @classmethod
-    def preset(cls, name: str = "cpu", algo: str | None = None, **overrides):
-        """A config from a preset (the ``PRESETS`` of this class and of those it extends, merged base first), a
-        variant of the agent (``ALGOS``) and explicit overrides, in that order."""
+    def preset(cls, name: str = "cpu", algo: str | None = None, dataset: str | None = None, **overrides):
+        """A config from a preset (the ``PRESETS`` of this class and of those it extends, merged base first, then
+        their ``ENVIRONMENTS`` entries for ``dataset``'s environment), a variant of the agent (``ALGOS``) and
+        explicit overrides, in that order. Overrides that change the steps scale the preset's ``PHASES``."""
         if name not in cls.presets():
             raise TinyOraacError(f"unknown preset {name!r}; choose one of {sorted(cls.presets())}")
         algo = next(iter(cls.ALGOS), None) if algo is None else algo
         if algo is not None and algo not in cls.ALGOS:
             raise TinyOraacError(f"unknown algorithm {algo!r}; choose one of {sorted(cls.ALGOS)}")
-        merged = {k: v for klass in reversed(cls.__mro__) for k, v in vars(klass).get("PRESETS", {}).get(name,
-                                                                                                       {}).items()}
+        klasses = list(reversed(cls.__mro__))
+        merged = {k: v for klass in klasses for k, v in vars(klass).get("PRESETS", {}).get(name, {}).items()}
+        environment = None if dataset is None else dataset.split("-")[0]
+        merged.update({k: v for klass in klasses
+                       for k, v in vars(klass).get("ENVIRONMENTS", {}).get(name, {}).get(environment, {}).items()})
+        steps = overrides.get("steps", merged.get("steps"))
+        if "steps" in merged and steps != merged["steps"]:
+            # the phase at the same share of the new steps; exact integer arithmetic, the same on every machine
+            merged.update({k: merged[k] * steps // merged["steps"] for k in cls.PHASES if k in merged})
         return cls(**{**merged, **cls.ALGOS.get(algo, {}), **overrides})
 
     def __post_init__(self):
@@ -109,6 +127,17 @@ class PerturbationConfig(AgentConfig):
     lam: float = setting(0.25, "λ, the perturbation scale of π = b + λξ (eq. 8)", at_least=0)
     actor_every: int = setting(1, "the actor (and its target) steps on every this-many-th update", at_least=1)
     critic_first: int = setting(0, "the first this many updates step the critic (and VAE) only", at_least=0)
+
+    PRESETS = {
+        # Table 1's recipe (docs/critic.md, "Which recipe"): the first half of the updates train the critic (and the
+        # VAE) alone, at a critic rate of 3e-3, so the critic has learned the return's tail before the actor
+        # moves and before the first evaluation (AgentConfig.PRESETS["cpu"] starts them at the half)
+        "cpu": dict(critic_first=6_000, lr_critic=3e-3),
+    }
+    # λ per environment at Table 1's recipe (docs/critic.md, "Which recipe"): 0.1, and 0.05 on Hopper, whose
+    # actor also steps more slowly (at 1e-4 its policies leave the data for a safer gait and fall)
+    ENVIRONMENTS = {"cpu": {"halfcheetah": dict(lam=0.1), "walker2d": dict(lam=0.1),
+                            "hopper": dict(lam=0.05, lr_actor=3e-5)}}
 
 
 @dataclass

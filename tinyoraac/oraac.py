@@ -39,9 +39,12 @@ from .vae import PRIOR_CLIP, behaviour, decode, init_vae, latent_dim, sample, va
 class Config(PerturbationConfig):
     """O-RAAC's hyperparameters (``tinyoraac.agent`` has the shared ones: γ, μ, learning rates, B, steps, λ, ...).
 
-    ``Config.preset("cpu")`` is Table 1's CPU recipe: γ = 0.9, μ = 0.05 and 6,000 steps (``AgentConfig.PRESETS``)
-    at the sizes below; ``Config.preset("paper")`` the paper's Appendix; ``Config.preset("car")`` RAAC's and D4PG's
-    on the car (Section 4.1, docs/car.md). ``print(Config.preset("cpu"))`` shows every value."""
+    ``Config.preset("cpu", dataset="hopper-medium")`` is Table 1's CPU recipe (docs/critic.md, "Which recipe"):
+    12,000 updates at γ = 0.9 and μ = 0.05, the first half critic-first at a critic rate of 3e-3, evaluations from
+    the half on, λ = 0.1 (0.05 and an actor rate of 3e-5 on Hopper): ``AgentConfig.PRESETS`` and
+    ``PerturbationConfig.PRESETS``, at the sizes below. ``"cpu-6k"`` is the previous recipe (6,000 updates, no
+    critic-first phase, λ = 0.25); ``"paper"`` the paper's Appendix; ``"car"`` RAAC's and D4PG's on the car
+    (Section 4.1, docs/car.md). ``print(Config.preset("cpu"))`` shows every value."""
     distortion: object = setting("cvar:0.1", "risk distortion D: spec string or callable β(u)")
     imitation_only: bool = setting(False, "True: train the VAE only and act with it (\"VAE\")")
     n_quantiles: int = setting(32, "N, quantile levels τ of the critic loss", at_least=1)
@@ -55,7 +58,7 @@ class Config(PerturbationConfig):
                                        at_least=1)
 
     PRESETS = {  # by name, merged onto AgentConfig.PRESETS of the same name (γ, μ, steps)
-        "cpu": {},   # Table 1's CPU recipe: the budget of AgentConfig.PRESETS["cpu"] at the sizes above
+        "cpu": {},   # Table 1's CPU recipe (AgentConfig's and PerturbationConfig's) at the sizes above
         "paper": dict(critic_width=256, critic_merge=16, actor_hidden=(400, 300, 300), vae_hidden=(750, 750)),
         "authors-hopper": dict(critic_width=128, critic_merge=16, actor_hidden=(400, 300, 300),
                                vae_hidden=(750, 750), batch_size=128),

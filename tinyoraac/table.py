@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 from .experiments import cluster  # noqa: E402  (imports Dask only when --executor dask asks for it)
 from . import oraac  # noqa: E402
 from .experiments.algorithms import config_classes  # noqa: E402
-from .experiments.offline import OfflineConfig  # noqa: E402
+from .experiments.offline import PRESETS, OfflineConfig  # noqa: E402
 from .experiments.table import (BUDGET_SETTINGS, ROWS, SweepConfig, collect, current, is_done, markdown,  # noqa: E402
                                 run, write_figures)
 from .lib import cli  # noqa: E402
@@ -153,19 +153,32 @@ def sweep_dict(cfg: SweepConfig) -> dict:
 def made_with(folder: Path, cfg: OfflineConfig) -> dict | None:
     """The options (the template run's ``RUN`` and the budget's steps and eval_every) other than ``cfg``'s with
     which the finished run in ``folder`` was made, fewest first: ``{}`` for today's run, None when no options
-    make it one (a default changed since, or a redesign)."""
+    make it one (a default changed since, or a redesign). Another preset is tried too: a run made before a preset
+    changed is often another preset's today (Table 1's previous recipe is ``cpu-6k``)."""
     try:
         saved = json.loads((folder / "results.json").read_text())["config"]
         mine = json.loads(json.dumps(cfg.to_dict()))
-        changes = {k: saved[k] for k in RUN if saved[k] != mine[k]}
-        budget = {k: saved["agent"][k] for k in BUDGET_SETTINGS
-                  if cfg.agent is not None and saved["agent"][k] != mine["agent"][k]}
-        remake = lambda b: dataclasses.replace(cfg, **changes, settings={**cfg.settings, **b})
-        if "eval_every" in budget and "steps" in budget and is_done(folder, remake({"steps": budget["steps"]})):
-            del budget["eval_every"]            # eval_every follows steps
-        return {**changes, **budget} if is_done(folder, remake(budget)) else None
+        changes = {k: saved[k] for k in RUN if saved[k] != mine[k] and k != "preset"}   # a preset by its values
+        others = [p for p in PRESETS if p != changes.get("preset", cfg.preset)]
+        for tried in [changes] + [{**changes, "preset": p} for p in others]:
+            budget = _budget_of(folder, saved, dataclasses.replace(cfg, **tried))
+            if budget is not None:
+                return {**tried, **budget}
+        return None
     except (OSError, ValueError, KeyError, TypeError, cli.TinyOraacError):
         return None
+
+
+def _budget_of(folder: Path, saved: dict, cfg: OfflineConfig) -> dict | None:
+    """The budget settings (steps, eval_every) other than ``cfg``'s that make ``cfg`` the run in ``folder``, or
+    None if none do."""
+    mine = json.loads(json.dumps(cfg.to_dict()))
+    budget = {k: saved["agent"][k] for k in BUDGET_SETTINGS
+              if cfg.agent is not None and saved["agent"][k] != mine["agent"][k]}
+    remake = lambda b: dataclasses.replace(cfg, settings={**cfg.settings, **b})
+    if "eval_every" in budget and "steps" in budget and is_done(folder, remake({"steps": budget["steps"]})):
+        del budget["eval_every"]            # eval_every follows steps
+    return budget if is_done(folder, remake(budget)) else None
 
 
 def _report_command(cfg: SweepConfig, a, changes: dict) -> str:

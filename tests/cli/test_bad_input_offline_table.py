@@ -78,7 +78,7 @@ def _refused(command, argv, monkeypatch, capsys, work):
 OFFLINE_CASES = [   # (argv, exit status, fragment): every category of issue 21, for python -m tinyoraac.offline
     (["--dataset", "hopper-easy"], 2, "unknown dataset 'hopper-easy'; choose one of"),
     (["--algo", "bcq"], 2, "unknown algorithm 'bcq'; choose one of"),
-    (["--preset", "huge"], 2, "preset must be one of 'cpu', 'paper', got 'huge'"),
+    (["--preset", "huge"], 2, "preset must be one of 'cpu', 'cpu-6k', 'paper', got 'huge'"),
     (["--steps", "-5"], 2, "--steps: -5 is not allowed: it must be at least 1"),
     (["--steps", "0"], 2, "--steps: 0 is not allowed"),
     (["--eval-episodes", "0"], 2, "--eval-episodes: 0 is not allowed"),
@@ -126,7 +126,7 @@ TABLE_CASES = [     # the same for python -m tinyoraac.table (``--seeds`` is a l
     (["--set", "batch_size=64.5"], "batch_size takes a whole number"),
     (["--set", "bogus=1"], "'bogus' is not a field of oraac.Config"),
     (["--distortion", "cvar:2"], "alpha must be in (0, 1]"),
-    (["--preset", "huge"], "preset must be one of 'cpu', 'paper', got 'huge'"),
+    (["--preset", "huge"], "preset must be one of 'cpu', 'cpu-6k', 'paper', got 'huge'"),
     (["--address", "tcp://x:1"], "--address and --scheduler-file are for --executor dask"),
 ]
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from tinyoraac import oraac
-from tinyoraac.agent import AgentConfig
+from tinyoraac.agent import AgentConfig, PerturbationConfig
 from tinyoraac.experiments import offline, table
 from tinyoraac.lib import cli
 
@@ -120,7 +120,9 @@ def test_runs_made_before_a_default_changed_are_named_with_what_reproduces_them(
     monkeypatch.setattr(table, "resumes_at", lambda folder, cfg: 0)       # the VAE runs' checkpoints: taken as there
     steps = oraac.Config.preset("cpu").steps
     old = _finished(tmp_path, "VAE", seeds=(0, 1, 2))
-    monkeypatch.setitem(AgentConfig.PRESETS, "cpu", {**AgentConfig.PRESETS["cpu"], "steps": steps + 1})  # a new default
+    cpu, phase = AgentConfig.PRESETS["cpu"], PerturbationConfig.PRESETS["cpu"]       # a new default: twice the recipe
+    monkeypatch.setitem(AgentConfig.PRESETS, "cpu", {**cpu, "steps": 2 * steps, "eval_start": 2 * cpu["eval_start"]})
+    monkeypatch.setitem(PerturbationConfig.PRESETS, "cpu", {**phase, "critic_first": 2 * phase["critic_first"]})
     _finished(tmp_path, "VAE", seeds=(0,))                           # seed 0 made again with today's
     base = ["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "VAE", "--seeds", "0",
             "1", "2", "--out", str(tmp_path)]
@@ -137,6 +139,24 @@ def test_runs_made_before_a_default_changed_are_named_with_what_reproduces_them(
     assert "but 3 finished run(s) there were made otherwise: 3 were made with other defaults (a default of the " \
         "recipe changed since, or the dataset was redesigned), which no option reproduces" in err, err
     assert "without --report-only" not in err and "`" not in err
+
+
+def test_runs_made_at_a_preset_since_renamed_are_named_with_that_preset(tmp_path, capsys, monkeypatch):
+    """Table 1's previous recipe was the cpu preset and is cpu-6k today: its runs say "preset": "cpu" and are
+    reported with --preset cpu-6k."""
+    from tinyoraac import table as table_cli
+    monkeypatch.setattr(table, "resumes_at", lambda folder, cfg: 0)       # the runs' checkpoints: taken as there
+    old = _finished(tmp_path, "O-D4PG", seeds=(0, 1), preset="cpu-6k")
+    for _, _, folder in old:                                          # as written before the rename
+        res = json.loads((folder / "results.json").read_text())
+        (folder / "results.json").write_text(json.dumps({**res, "config": {**res["config"], "preset": "cpu"}}))
+    assert table_cli.main(["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "O-D4PG",
+                           "--seeds", "0", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "2 were made with other options (--preset cpu-6k)" in err and "--preset cpu-6k --out" in err, err
+    assert table_cli.main(["--report-only", "--no-figures", "--datasets", "hopper-medium", "--rows", "O-D4PG",
+                           "--seeds", "0", "1", "--preset", "cpu-6k", "--out", str(tmp_path)]) == 0
+    assert "| O-D4PG | 2 |" in capsys.readouterr().out                # the very runs, by their values
 
 
 # ------------------------------------------------------------------------------------------ offline: a finished run

@@ -59,7 +59,8 @@ def test_learned_quantiles_match_the_true_ones(trained, a):
 def test_history_records_losses_that_fall(trained):
     log = trained["oraac"]["log"]
     assert [row["step"] for row in log] == [500, 1000, 1500]
-    assert {"vae_loss", "critic_loss", "actor_loss"} <= set(log[0])
+    assert {"vae_loss", "critic_loss"} <= set(log[0]) and "actor_loss" not in log[0]   # the critic-first half
+    assert {"vae_loss", "critic_loss", "actor_loss"} <= set(log[1])
     assert trained["oraac"]["config"]["distortion"] == "cvar:0.1"
 
 

@@ -68,12 +68,13 @@ def test_cli_reads_the_sweep_and_writes_into_out_for_the_seeds_given(tmp_path, c
 
 
 def test_the_premise_a_runs_first_steps_do_not_depend_on_its_budget(tmp_path):
-    """The study replays a long run's evaluations as those of a shorter one; here the two are compared."""
+    """The study replays a long run's evaluations as those of a shorter one; here the two are compared, with the
+    critic-first phase given (at the preset it is a share of the steps, and the replay does not apply)."""
     from tinyoraac import data
     from tinyoraac.experiments import offline
     ds = data.make("hopper-medium", size=3_000, seed=0, verbose=False)
     kw = dict(dataset="hopper-medium", eval_episodes=2, final_episodes=2)
-    agent = dict(eval_every=20, batch_size=32, vae_hidden=(16, 16), critic_width=16, actor_hidden=(16, 16))
+    agent = dict(eval_every=20, critic_first=10, eval_start=0, batch_size=32, vae_hidden=(16, 16), critic_width=16, actor_hidden=(16, 16))
     short = offline.run(offline.OfflineConfig(**kw, settings={**agent, "steps": 40}), tmp_path / "short", dataset=ds)
     long = offline.run(offline.OfflineConfig(**kw, settings={**agent, "steps": 80}), tmp_path / "long", dataset=ds)
     assert [e["step"] for e in long["evals"]] == [20, 40, 60, 80]

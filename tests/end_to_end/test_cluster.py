@@ -30,6 +30,7 @@ TINY = dict(steps=600, eval_every=200, eval_episodes=1, final_episodes=2, data_s
 ROWS = ["O-RAAC_0.1", "O-D4PG"]
 # The same sweep as the command's options.
 OPTIONS = ["--datasets", "hopper-medium", "--rows", *ROWS, "--seeds", "0", "--checkpoint-every", "50", "--no-figures",
+           "--no-share-critic-first",   # each run its own critic-first phase: a worker is killed in one of them
            *[x for k, v in TINY.items() if k != "agent" for x in (f"--{k.replace('_', '-')}", str(v))],
            *[x for k, v in TINY["agent"].items() for x in ("--set", f"{k}={json.dumps(v)}")]]
 

@@ -268,7 +268,7 @@ def test_offline_cli_uses_a_distortion_given_by_path(tmp_path):
     assert out.returncode == 0, out.stderr
     res = json.loads((tmp_path / "run" / "results.json").read_text())
     assert res["config"]["agent"]["distortion"] == spec and res["label"] == f"O-RAAC[{spec}]"
-    assert calls(tmp_path).count("(32, 8) 0.1") == 10            # one actor step per gradient step
+    assert calls(tmp_path).count("(32, 8) 0.1") == 5    # one actor step per update after the critic-first half
 
 
 def test_module_spec_and_a_bad_file_in_the_car_cli(tmp_path):
@@ -299,7 +299,8 @@ def test_table_rows_take_a_distortion_given_by_path(tmp_path):
     finally:
         del table.ROWS["Mine"]
     res = json.loads((jobs[0][2] / "results.json").read_text())
-    assert res["config"]["agent"]["distortion"] == spec and calls(tmp_path).count("(32, 8) 0.3") == 5
+    assert res["config"]["agent"]["distortion"] == spec
+    assert calls(tmp_path).count("(32, 8) 0.3") == 3     # updates 3-5: after the critic-first 5 // 2 = 2
 
 
 def test_table_cli_accepts_a_distortion(tmp_path):

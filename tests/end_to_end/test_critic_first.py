@@ -12,7 +12,7 @@ from tinyoraac.training import checkpoint
 from conftest import hopper_dataset, sweep_of  # tests/conftest.py
 
 # 12 updates, the first 6 critic-first, an evaluation every 3 (so two fall inside the phase)
-TINY = dict(steps=12, eval_every=3, critic_first=6, eval_episodes=2, final_episodes=2, data_size=400,
+TINY = dict(steps=12, eval_every=3, critic_first=6, eval_start=0, eval_episodes=2, final_episodes=2, data_size=400,
             agent=dict(batch_size=16, vae_hidden=[8], actor_hidden=[8], critic_width=8))
 ROWS = ["O-RAAC_0.1", "O-D4PG", "O-RAAC_0.25", "VAE"]
 DROP = ("runtime_s", "population")

@@ -157,7 +157,8 @@ def test_killing_the_sweep_stops_its_workers(hopper_cache, tmp_path):
 # only when a job is interrupted (every 100,000 steps otherwise).
 SWEEP = ["--datasets", "hopper-medium", "--rows", "O-RAAC_0.1", "O-D4PG", "RAAC", "--seeds", "0", "--steps", "150",
          "--eval-every", "50", "--eval-episodes", "2", "--final-episodes", "2", "--data-size", "20000",
-         "--workers", "2", "--checkpoint-every", "100000", "--no-figures", *TINY_AGENT]
+         "--workers", "2", "--checkpoint-every", "100000", "--no-figures", *TINY_AGENT,
+         "--no-share-critic-first"]   # three runs at once from the start (test_critic_first.py tests the phase)
 
 
 def _sweep_cmd(out):

@@ -63,7 +63,7 @@ def test_short_offline_run_beats_the_behaviour_cvar(small_hopper, tmp_path):
                                 settings={"steps": 1500, "eval_every": 300, "batch_size": 128, "vae_hidden": (64, 64)})
     res = offline.run(cfg, tmp_path, dataset=small_hopper)
     assert res["selected"]["cvar_0.1"] > behaviour + 50, (res["selected"], behaviour)
-    assert [e["step"] for e in res["evals"]] == [300, 600, 900, 1200, 1500]
+    assert [e["step"] for e in res["evals"]] == [900, 1200, 1500]     # after the recipe's critic-first half
     best = max(res["evals"], key=lambda e: e["cvar_0.1"])["step"]
     assert res["selected"]["step"] == best                                   # selection by CVaR_0.1
     saved = json.loads((tmp_path / "results.json").read_text())
@@ -91,7 +91,7 @@ def test_raac_and_o_d4pg_configs():
     assert raac.use_vae is False and raac.lam == 1.0 and raac.distortion.spec == "cvar:0.1"
     assert offline.OfflineConfig(algo="o-d4pg").agent.distortion.spec == "neutral"
     assert offline.OfflineConfig(dataset="halfcheetah-medium-paper").agent.lam == 0.5   # the paper's λ
-    assert offline.OfflineConfig(dataset="halfcheetah-medium").agent.lam == 0.25  # 0.5 collapses there
+    assert offline.OfflineConfig(dataset="halfcheetah-medium").agent.lam == 0.1   # Table 1's recipe's
 
 
 @pytest.mark.parametrize("algo", ["oraac", "o-d4pg", "raac", "vae"])
@@ -132,19 +132,19 @@ def test_sweep_skips_finished_runs_and_takes_any_executor(small_hopper, tmp_path
 
 
 def test_lambda_sweep_jobs_and_figure(tmp_path):
-    jobs = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "VAE"], 2, tmp_path, lambdas=(0.1, 0.25, 0.5))
+    jobs = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1", "VAE"], 2, tmp_path, lambdas=(0.05, 0.25, 0.5))
     folders = sorted(str(f.relative_to(tmp_path)) for _, _, f in jobs)
-    # λ runs get their own folders, except hopper-medium's default λ = 0.25, which is Table 1's run itself;
+    # λ runs get their own folders, except hopper-medium's default λ = 0.05, which is Table 1's run itself;
     # the VAE has no λ, so it is run once per seed, not once per λ
-    assert folders == ["hopper-medium/O-RAAC_0.1/lam0.1/seed0", "hopper-medium/O-RAAC_0.1/lam0.1/seed1",
+    assert folders == ["hopper-medium/O-RAAC_0.1/lam0.25/seed0", "hopper-medium/O-RAAC_0.1/lam0.25/seed1",
                        "hopper-medium/O-RAAC_0.1/lam0.5/seed0", "hopper-medium/O-RAAC_0.1/lam0.5/seed1",
                        "hopper-medium/O-RAAC_0.1/seed0", "hopper-medium/O-RAAC_0.1/seed1",
                        "hopper-medium/VAE/seed0", "hopper-medium/VAE/seed1"]
-    assert [c.agent.lam for _, c, _ in jobs[:6]] == [0.1, 0.1, 0.25, 0.25, 0.5, 0.5]
-    assert table.job_dir(tmp_path, jobs[2][1], "O-RAAC_0.1") == tmp_path / "hopper-medium/O-RAAC_0.1/seed0"
+    assert [c.agent.lam for _, c, _ in jobs[:6]] == [0.05, 0.05, 0.25, 0.25, 0.5, 0.5]
+    assert table.job_dir(tmp_path, jobs[0][1], "O-RAAC_0.1") == tmp_path / "hopper-medium/O-RAAC_0.1/seed0"
     # the default λ of a dataset is the same run as that λ given explicitly (so a λ sweep can reuse the table's)
     default = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path)[0][1]
-    explicit = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path, lambdas=(0.25,))[0][1]
+    explicit = table.make_jobs(["hopper-medium"], ["O-RAAC_0.1"], 1, tmp_path, lambdas=(0.05,))[0][1]
     assert default.to_dict() == explicit.to_dict()
     from tinyoraac.plots import offline as plots_offline
     fig = plots_offline.lambda_ablation({"hopper-medium": {0.1: [1.0, 3.0], 0.5: [-2.0]}}, tmp_path / "lam.png")

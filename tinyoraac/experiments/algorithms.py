@@ -4,8 +4,9 @@
 O-RAAC family, ``oraac.AGENT`` in the variants of ``oraac.Config.ALGOS``), ``o-wcpg`` (``baselines.wcpg``), ``bear``
 (``baselines.bear``) and ``behavior`` (no agent: the dataset's own estimate, Appendix "Behavior policies"). Every
 agent trains with the same loop (``training.loop.train``) from the config ``agent_config`` makes: the agent's preset
-(``Config.preset``: ``"cpu"`` is Table 1's recipe, ``"paper"`` the Appendix's), its variant, the run's seed, what
-the dataset asks for (``defaults``: the paper's λ, BEAR's kernel), the run's own settings, what the variant fixes.
+(``Config.preset``: ``"cpu"`` is Table 1's recipe, with its λ per environment, ``"paper"`` the Appendix's), its
+variant, the run's seed, what the dataset asks for (``defaults``: the paper's λ on halfcheetah-medium-paper, BEAR's
+kernel), the run's own settings, what the variant fixes.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from .. import distortions, oraac
-from ..agent import Agent
+from ..agent import Agent, PerturbationConfig
 from ..baselines import bear, wcpg
 from ..utils import TinyOraacError
 
@@ -23,7 +24,7 @@ class Algorithm:
     label: str                       # its row in Table 1
     agent: Agent | None              # None: nothing is trained (the behaviour policy's own estimate)
     variant: str | None = None       # the agent's variant (a key of its Config.ALGOS)
-    defaults: Callable = lambda dataset: {}     # dataset name -> settings a run takes unless it gives its own
+    defaults: Callable = lambda dataset, preset: {}   # (dataset, preset) -> settings a run takes unless given
     fixed: dict = field(default_factory=dict)   # settings of the variant that a run cannot change
 
 
@@ -31,19 +32,22 @@ ALGORITHMS: dict[str, Algorithm] = {}
 
 
 def register(name: str, label: str, agent: Agent | None, variant: str | None = None,
-             defaults: Callable = lambda dataset: {}, fixed: dict | None = None) -> None:
+             defaults: Callable = lambda dataset, preset: {}, fixed: dict | None = None) -> None:
     """Add an algorithm to ``python -m tinyoraac.offline --algo NAME`` and to the table."""
     ALGORITHMS[name] = Algorithm(label, agent, variant, defaults, fixed or {})
 
 
-def default_lam(dataset: str) -> float:
-    """The paper's λ for a dataset (Appendix "Hyperparameters"): 0.5 for halfcheetah-medium-paper, else 0.25.
+def default_lam(dataset: str, preset: str = "cpu") -> float:
+    """The λ an O-RAAC run on ``dataset`` takes at ``preset`` unless it gives its own: the paper's 0.5 on
+    halfcheetah-medium-paper (Appendix "Hyperparameters"), else the preset's (``PerturbationConfig.ENVIRONMENTS``:
+    at Table 1's recipe 0.1, and 0.05 on Hopper; the paper's 0.25 at ``"paper"`` and ``"cpu-6k"``).
 
-    The trade-off datasets all take 0.25, a recipe fixed before their results; the paper's 0.5 applies to the
-    paper-penalty halfcheetah-medium only. docs/results.md's "λ ablation on the trade-off data" measures the choice:
-    on halfcheetah-medium λ = 0.5's final checkpoints fall below the behaviour (final CVaR_0.1 −27 against 78
-    at 0.25 and the behaviour's 134), and λ = 0.05 is the best on both datasets measured."""
-    return 0.5 if dataset == "halfcheetah-medium-paper" else 0.25
+    docs/critic.md's "Which recipe" measures the recipe's λ, and docs/results.md's "λ ablation on the trade-off
+    data" the previous recipe's: there λ = 0.5's final checkpoints fell below the behaviour on halfcheetah-medium
+    and λ = 0.05 was the best on both datasets measured."""
+    if dataset == "halfcheetah-medium-paper":
+        return 0.5
+    return PerturbationConfig.preset(preset, dataset=dataset).lam
 
 
 def agent_config(algo: str, dataset: str, seed: int, preset: str = "cpu", settings: dict | None = None):
@@ -59,11 +63,11 @@ def agent_config(algo: str, dataset: str, seed: int, preset: str = "cpu", settin
     Config = algorithm.agent.Config
     if "seed" in settings and settings["seed"] != seed:
         raise TinyOraacError(f"the agent's seed {settings['seed']} is not the run's {seed}: give the seed once")
-    kw = {"seed": seed, **algorithm.defaults(dataset), **settings, **algorithm.fixed}
+    kw = {"seed": seed, **algorithm.defaults(dataset, preset), **settings, **algorithm.fixed}
     if "eval_every" not in settings:
         kw["eval_every"] = max(1, kw.get("steps", Config.preset(preset, algorithm.variant).steps) // 20)
     try:
-        return Config.preset(preset, algorithm.variant, **kw)
+        return Config.preset(preset, algorithm.variant, dataset, **kw)
     except TypeError as e:   # a setting the agent does not have
         raise TinyOraacError(f"a setting in {sorted(settings)} is not one of {algo}'s: {e}") from None
 
@@ -80,11 +84,12 @@ def config_classes() -> tuple:
     return tuple(dict.fromkeys([oraac.Config] + [config_class(n) for n in ALGORITHMS]))
 
 
-def _lam(dataset: str) -> dict:
-    return {"lam": default_lam(dataset)}
+def _lam(dataset: str, preset: str) -> dict:
+    """halfcheetah-medium-paper's λ (the paper's 0.5); the other datasets take their preset's."""
+    return {"lam": default_lam(dataset, preset)} if dataset == "halfcheetah-medium-paper" else {}
 
 
-def _kernel(dataset: str) -> dict:
+def _kernel(dataset: str, preset: str) -> dict:
     """BEAR's kernel per task (the authors' readme: gaussian for Walker2d, laplacian for Hopper)."""
     return {"kernel": "gaussian" if dataset.startswith("walker2d") else "laplacian"}
 

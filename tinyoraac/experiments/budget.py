@@ -3,8 +3,11 @@
 The command is ``python -m tinyoraac.budget`` (``tinyoraac/budget.py``).
 Every run of ``python -m tinyoraac.table`` evaluates its policy every ``eval_every`` gradient steps on 20
 episodes (Appendix "MuJoCo") and keeps the checkpoint with the best CVaR_0.1 (``loop.train``: the first of
-equal values). A run's first B steps do not depend on its budget (same seed, same data, same updates), so the
-evaluations up to step B are what a run stopped at B would have seen, except that a real run with budget B
+equal values). A run's first B steps do not depend on its budget (same seed, same data, same updates) when its
+phases are fixed, so the evaluations up to step B are what a run stopped at B would have seen. At Table 1's recipe
+the critic-first phase and the first evaluation are shares of the steps (``AgentConfig.PHASES``), so a shorter
+budget is another recipe: replay runs made with ``--preset cpu-6k`` (docs/results.md's study) or with the phases
+given (``--set critic_first=... --set eval_start=...``), not the preset's own, except that a real run with budget B
 evaluates every B/20 steps (``eval_every`` is derived from the budget) and so has more candidates to select
 from; the replay is therefore a slight under-estimate for small B. For each budget B (best a multiple of the
 runs' ``eval_every``) this replays the selection on the evaluations at steps ≤ B, without training anything:

@@ -40,6 +40,9 @@ from . import algorithms
 from .algorithms import ALGORITHMS, agent_config, register  # noqa: F401  (register: for other files' algorithms)
 
 
+PRESETS = ("cpu", "cpu-6k", "paper")     # the agents' presets an offline run may take (``agent.AgentConfig.PRESETS``)
+
+
 @dataclass
 class OfflineConfig:
     """One (dataset, algorithm, seed) run: the experiment's own settings, and the agent's config ``agent``, made
@@ -47,8 +50,8 @@ class OfflineConfig:
     dataset: str = setting("hopper-medium", "dataset name (python -m tinyoraac.data list)")
     algo: str = setting("oraac", "algorithm (see ALGORITHMS)")
     seed: int = setting(0, "seed of training and evaluation", at_least=0)
-    preset: str = setting("cpu", "the agent's preset: \"cpu\" (Table 1's recipe, minutes) or \"paper\" (the "
-                                 "Appendix's, hours)", choices=("cpu", "paper"))
+    preset: str = setting("cpu", "the agent's preset: \"cpu\" (Table 1's recipe, minutes), \"cpu-6k\" (the previous "
+                                 "one) or \"paper\" (the Appendix's, hours)", choices=PRESETS)
     eval_episodes: int = setting(20, "episodes per training-time evaluation (paper: 20)", at_least=1)
     final_episodes: int = setting(100, "episodes of the final evaluation (paper: 100)", at_least=1)
     data_size: int = setting(data.DEFAULT_SIZE, "transitions of the dataset", at_least=1)

@@ -125,7 +125,7 @@ def job_dir(out: Path, cfg: offline.OfflineConfig, row: str) -> Path:
     A λ equal to the dataset's default is Table 1's own run; each ``--set`` agent setting (but the budget's) adds
     a folder, so a sweep of a setting never touches the runs of another."""
     lam, rest = variant(row, cfg)
-    lam = "" if lam is None or lam == default_lam(cfg.dataset) else f"/lam{lam:g}"
+    lam = "" if lam is None or lam == default_lam(cfg.dataset, cfg.preset) else f"/lam{lam:g}"
     sets = "".join(f"/{k}{_value(v)}" for k, v in rest.items())
     return Path(out) / cfg.dataset / f"{row}{lam}{sets}" / f"seed{cfg.seed}"
 
@@ -139,9 +139,12 @@ def row_key(row: str, cfg: offline.OfflineConfig) -> str:
 
 def is_done(folder: Path, cfg: offline.OfflineConfig) -> bool:
     """A finished run of this very config: its results.json's ``config`` is ``cfg.to_dict()`` (the run's settings
-    and its agent's whole config), and its last checkpoint has the same agent config."""
+    and its agent's whole config), and its last checkpoint has the same agent config. The name of the preset the
+    agent's config came from is not compared, its values are: a run keeps its numbers when a preset is renamed
+    (Table 1's previous recipe, once ``cpu``, is ``cpu-6k``)."""
+    unnamed = lambda c: {k: v for k, v in json.loads(json.dumps(c)).items() if k != "preset"}
     try:
-        same = json.loads((folder / "results.json").read_text())["config"] == json.loads(json.dumps(cfg.to_dict()))
+        same = unnamed(json.loads((folder / "results.json").read_text())["config"]) == unnamed(cfg.to_dict())
     except (OSError, ValueError, KeyError):
         return False
     return same and (cfg.agent is None or resumes_at(folder, cfg) is not None)
