@@ -52,7 +52,7 @@ def test_bellman_targets_hand_worked():
 
 def _state(use_vae=False, **kw):
     cfg = wcpg.Config.preset("cpu", "o-wcpg" if use_vae else "wcpg", critic_width=32, actor_hidden=(32,),
-                             vae_hidden=(32,), batch_size=64, **kw)
+                             vae_hidden=(32,), batch_size=64, **{"critic_first": 0, **kw})  # the actor from step 0
     return wcpg.init(cfg, 2, 1, -1.0, 1.0, np.random.default_rng(0))
 
 

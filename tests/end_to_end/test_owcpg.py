@@ -72,9 +72,12 @@ def _cfg(**kw):
                               steps=20, eval_every=5, log_every=5, **kw)
 
 
-def test_the_o_wcpg_state_has_the_vae_and_the_two_moment_critic(tiny):
-    params = loop.train(wcpg.AGENT, _cfg(), tiny, progress=False)["state"].params
-    assert params["vae"] and params["critic"].keys() == {"q", "m"}
+@pytest.mark.parametrize("variance, critics", [("critic", {"q", "v"}), ("moments", {"q", "m"})])
+def test_the_o_wcpg_state_has_the_vae_and_the_two_critics(tiny, variance, critics):
+    """The default is the variance critic (V, with its own Bellman target); "moments" learns M = E[G²]."""
+    params = loop.train(wcpg.AGENT, _cfg(**({} if variance == "critic" else {"variance": variance})), tiny,
+                        progress=False)["state"].params
+    assert params["vae"] and params["critic"].keys() == critics
 
 
 # determinism, resume, best-by-CVaR and divergence of the loop: tests/components/test_loop.py

@@ -5,9 +5,9 @@ two moments by their Bellman equations (Tang et al. 2020, eq. 4-5; Sobel 1982):
 
     Q(s, a) = E[r + γ Q(s', a')],     M(s, a) = E[r² + 2γ r Q(s', a') + γ² M(s', a')]      (a' = π'(s'))
 
-with M the second moment, σ²(s, a) = M − Q² (``variance="moments"``, the default). The difference of two
+with M the second moment, σ²(s, a) = M − Q² (``variance="moments"``). The difference of two
 separately learned numbers of the size of Q² can be far off σ², or negative (then σ² is floored): on the car it
-sits at the floor almost everywhere. ``variance="critic"`` learns σ² itself, by the variance's own Bellman
+sits at the floor almost everywhere. ``variance="critic"``, the default, learns σ² itself, by the variance's own Bellman
 equation (Sobel 1982; Tamar, Di Castro & Mannor 2016), with a non-negative output V = softplus(·):
 
     V(s, a) = E[δ² + γ² V(s', a')],     δ = r + γ Q'(s', a') − Q'(s, a)                    (variance critic)
@@ -21,7 +21,7 @@ and the actor maximises it. On the car this is the assumption that fails: the re
 variance puts too little mass there (notebook 01 shows it numerically).
 
 The agent is ``AGENT`` (``tinyoraac.agent``, as O-RAAC's): ``Config``, ``init``, ``update``, ``act``, and
-``quantiles`` (the Gaussian's); ``train`` is the offline loop with it. Tang et al. also feed α to the networks to
+``quantiles`` (the Gaussian's); ``training.loop.train(AGENT, config, dataset)`` trains it offline. Tang et al. also feed α to the networks to
 learn all levels at once; we fix α. With ``use_vae=True`` this is **O-WCPG**: the same VAE and perturbation actor
 as O-RAAC (``tinyoraac.vae``, ``tinyoraac.actor``), only the critic and the actor's objective change.
 Network: Q and M (or V) are two MLPs on [s, a] with two hidden ReLU layers of ``critic_width`` units.
@@ -49,8 +49,9 @@ class Config(PerturbationConfig):
     """WCPG's hyperparameters (``tinyoraac.agent`` has the shared ones): the Gaussian critic and its CVaR level.
     Presets as O-RAAC's (``oraac.Config``): ``"cpu"`` Table 1's, ``"paper"``, ``"car"``."""
     alpha: float = setting(0.1, "α of the Gaussian CVaR the actor maximises", within=(0, 1), open_low=True)
-    variance: str = setting("moments", "how the critic learns σ²: \"moments\", as M − Q² (M = E[G²]); \"critic\", a "
-                                       "variance critic V ≥ 0 with its own Bellman target", choices=("moments", "critic"))
+    variance: str = setting("critic", "how the critic learns σ²: \"critic\", a variance critic V ≥ 0 with its own "
+                                      "Bellman target (the WCPG paper's); \"moments\", as M − Q² (M = E[G²])",
+                            choices=("critic", "moments"))
     critic_width: int = setting(64, "hidden width of the two moment critics Q and M", at_least=1)
 
     PRESETS = {  # by name, merged onto AgentConfig.PRESETS of the same name (γ, μ, steps)
@@ -72,7 +73,7 @@ def cvar_factor(alpha: float) -> float:
     return float(normal_pdf(normal_ppf(np.array([alpha])))[0] / alpha)
 
 
-def init_moments(rng: np.random.Generator, S: int, A: int, width: int = 64, variance: str = "moments") -> dict:
+def init_moments(rng: np.random.Generator, S: int, A: int, width: int = 64, variance: str = "critic") -> dict:
     """The two critics, each an MLP [S+A, width, width, 1]: Q (first moment) and M (second moment), or Q and the
     variance critic V (``variance="critic"``, key ``"v"``, its output through ``nn.softplus``: V ≥ 0)."""
     return {"q": init_mlp(rng, [S + A, width, width, 1]),
