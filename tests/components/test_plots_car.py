@@ -57,6 +57,24 @@ def test_return_histograms_say_they_pool_the_seeds_and_keep_the_legend_off_the_b
     assert "pooled" not in fig.axes[1].get_title()                              # one array: nothing pooled
     assert all(ax.get_legend() is None for ax in fig.axes)                      # no legend over any bars
     assert [t.get_text() for t in fig.legends[0].get_texts()][0] == "mean (pooled)"
+    assert fig.axes[0].get_xlim() == fig.axes[1].get_xlim()                    # one return axis: comparable
+    close(fig)
+
+
+def test_the_choice_marks_each_policys_exact_mean_and_cvar():
+    """Full throttle's return 140 − 25·Bin(12, 0.2) (mean 80, CVaR_0.1 15.9 by the pmf) against holding the limit
+    (70 for sure): the lines sit at those values and the titles give them."""
+    from math import comb
+    k = np.arange(13)
+    pmf = np.array([comb(12, j) * 0.2 ** j * 0.8 ** (12 - j) for j in k])
+    full = (140.0 - 25.0 * k[::-1], pmf[::-1])                                  # ascending returns
+    sample = np.random.default_rng(0).choice(full[0], 400_000, p=full[1])      # an independent Monte Carlo
+    fig = plots_car.the_choice({"full throttle": full, "hold v = 1": (np.array([70.0]), np.array([1.0]))})
+    (mean_line, cvar_line), hold = fig.axes[0].get_lines()[:2], fig.axes[1].get_lines()[:2]
+    assert abs(mean_line.get_xdata()[0] - 80.0) < 1e-9
+    assert abs(cvar_line.get_xdata()[0] - cvar(sample, 0.1)) < 0.3 and "CVaR$_{0.1}$ 15.9" in fig.axes[0].get_title()
+    assert [line.get_xdata()[0] for line in hold] == [70.0, 70.0]
+    assert fig.axes[0].get_xlim() == fig.axes[1].get_xlim()
     close(fig)
 
 

@@ -104,6 +104,7 @@ def test_risk_histograms_are_a_grid_without_edge_spikes(tmp_path):
     assert len({round(ax.get_position().x0, 3) for ax in axes}) == 2
     texts = legend_clear(fig)
     assert "behaviour data" in texts and "safe region" in texts
+    assert all("forward velocity (m/s)" in ax.get_xlabel() for ax in axes)     # the variable with its unit
     ax, first = axes[0], runs[DATASETS[0]]["O-RAAC_0.1"]
     h = first[0]["risk_histogram"]
     counts = sum(s["risk_histogram"]["policy"] for s in first)
@@ -146,6 +147,10 @@ def test_lambda_ablation_explains_its_error_bars():
     assert legend_clear(fig) == ["hopper-medium (1–2 seeds)", "each seed (colour of its dataset)"]
     assert not [l for l in ax.get_lines() if l.get_linestyle() == "--"]      # no behaviour given: no line
     close(fig)
+    fig = plots_offline.lambda_ablation({"hopper-medium": {0.1: [1.0], 0.5: [-2.0]}})   # one seed: no std promised
+    (ax,) = labelled(fig)
+    assert "one seed per point" in ax.get_title() and "std" not in ax.get_title()
+    close(fig)
 
 
 def test_lambda_ablation_draws_each_datasets_behaviour_in_its_colour():
@@ -155,6 +160,22 @@ def test_lambda_ablation_draws_each_datasets_behaviour_in_its_colour():
     dashed = [l for l in ax.get_lines() if l.get_linestyle() == "--" and len(l.get_ydata())]
     assert [(l.get_ydata()[0], l.get_color()) for l in dashed] == [(7.5, "C1")]   # the second dataset's colour
     assert legend_clear(fig)[-1] == "behaviour policy, dataset estimate (colour of its dataset)"
+    close(fig)
+
+
+def test_learning_curves_mark_each_seeds_selected_checkpoint_and_sit_two_datasets_to_a_row(tmp_path):
+    runs = fake_runs(seeds=(0, 1))
+    for rows in runs.values():
+        for s in rows["O-RAAC_0.1"]:
+            s["selected"]["step"] = 300 + 100 * s["config"]["seed"]      # seeds 0 and 1: steps 300 and 400
+    fig = plots_offline.learning_curves(runs, path=tmp_path / "curves.png")
+    axes = labelled(fig)
+    assert len({round(ax.get_position().y0, 3) for ax in axes}) == 3          # 6 datasets: 3 rows of 2 × 2
+    marks = [l for l in axes[0].get_lines() if l.get_marker() == "v"]
+    assert len(marks) == 1 and list(marks[0].get_xdata()) == [300, 400]      # on the CVaR_0.1 curve
+    mean_curve = np.mean([[e["cvar_0.1"] for e in s["evals"]] for s in runs[DATASETS[0]]["O-RAAC_0.1"]], 0)
+    assert list(marks[0].get_ydata()) == [mean_curve[2], mean_curve[3]]
+    assert legend_clear(fig)[-1].startswith("the selected checkpoints")
     close(fig)
 
 

@@ -4,8 +4,10 @@ Figure and, given a ``path``, saves it as a PNG.
 * ``trajectories``: the paper's "car_trajs" figure (Appendix "Car"): position, velocity (with the speed limit)
   and acceleration against time, one line per seed (shade and line style named in a legend), one column per
   algorithm;
+* ``the_choice``: the exact return distributions of two policies side by side (full throttle against holding the
+  limit), mean and CVaR_α marked: the choice a mean and a CVaR agent make differently;
 * ``return_histograms``: the distribution of evaluation returns per algorithm, seeds pooled, pooled mean and
-  CVaR_α marked and given in the title;
+  CVaR_α marked and given in the title, on one return axis for all panels;
 * ``quantile_functions``: the learned quantile function Z(s0, π(s0); τ) against the empirical quantiles of the
   discounted returns of rollouts from s0 (for WCPG the Gaussian μ + σΦ⁻¹(τ));
 * ``policy_trace``: the car's policy a(x = 1, v) against training time, one panel per algorithm and seed.
@@ -95,17 +97,45 @@ def trajectories(trajs: dict, dt: float = 0.1, speed_limit: float = 1.0, goal: f
     return _save(fig, path)
 
 
+def the_choice(distributions: dict, alpha: float = 0.1, path=None):
+    """``distributions`` = {policy name: (returns, probabilities)}, exact finite distributions of the episode return
+    (``experiments.car_exact.distribution``, returns ascending): one bar chart per policy on a shared return axis,
+    the mean (solid) and Acerbi's CVaR_α (dashed) marked and given in the title."""
+    names = list(distributions)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.4), squeeze=False, sharex=True, sharey=True)
+    colors = ["tab:red", "tab:blue", "tab:green", "tab:purple"]
+    for j, name in enumerate(names):
+        values, probs = (np.asarray(x, float) for x in distributions[name])
+        cum = np.concatenate([[0.0], np.cumsum(probs)])                 # F at the atoms' left edges
+        inside = np.clip(np.minimum(cum[1:], alpha) - cum[:-1], 0.0, None)   # each atom's mass within the worst α
+        m, c = float(probs @ values), float(inside @ values / alpha)
+        ax = axes[0, j]
+        ax.bar(values, probs, width=6.0, color=colors[j % len(colors)], alpha=0.75)
+        ax.axvline(m, color="k", lw=1.5)
+        ax.axvline(c, color="k", ls="--", lw=1.5)
+        ax.set_title(f"{name}\nmean {m:.1f}, CVaR$_{{{alpha:g}}}$ {c:.1f}", fontsize=10)
+        ax.set_xlabel("episode return (undiscounted)")
+    axes[0, 0].set_ylabel("probability")
+    handles = [plt.Line2D([], [], color="k", lw=1.5), plt.Line2D([], [], color="k", ls="--", lw=1.5)]
+    fig.legend(handles, ["mean", f"CVaR$_{{{alpha:g}}}$: the mean of the worst {alpha:.0%}"], loc="lower center",
+               ncol=2, fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return _save(fig, path)
+
+
 def return_histograms(returns: dict, alpha: float = 0.1, path=None):
     """``returns`` = {algo: [episode returns of seed 0, of seed 1, ...]} (or one array): one panel per
     algorithm, the episodes of all seeds pooled; the title gives the pooled mean and CVaR_α (Table 2 averages
     the per-seed values instead), the lines mark them."""
     names = list(returns)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False, sharex=True)
+    pooled = {name: np.concatenate([np.asarray(x, float).ravel() for x in (
+        returns[name] if isinstance(returns[name], (list, tuple)) else [returns[name]])]) for name in names}
+    lo, hi = min(r.min() for r in pooled.values()), max(r.max() for r in pooled.values())   # one axis for all
+    bins = np.arange(lo - 2.5, hi + 7.5, 5.0) if hi - lo <= 400 else np.linspace(lo - 5, hi + 5, 40)  # car: × 5
     for j, name in enumerate(names):
         per_seed = returns[name] if isinstance(returns[name], (list, tuple)) else [returns[name]]
-        r, ax = np.concatenate([np.asarray(x, float).ravel() for x in per_seed]), axes[0, j]
-        lo, hi = r.min(), r.max()                  # own range per panel; the car's returns are multiples of 5
-        bins = np.arange(lo - 2.5, hi + 7.5, 5.0) if hi - lo <= 400 else np.linspace(lo - 5, hi + 5, 40)
+        r, ax = pooled[name], axes[0, j]
         ax.hist(r, bins=bins, color=_color(name, j), alpha=0.7)
         m, c = r.mean(), cvar(r, alpha)
         ax.axvline(m, color="k", lw=1.5)

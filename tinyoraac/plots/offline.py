@@ -6,7 +6,7 @@ they never cover data; every panel has a title and both axis labels.
 
 * ``learning_curves``: CVaR_0.1 and mean return of the training-time evaluations against gradient steps, the
   mean over seeds with a band of ±1 std over seeds, the behaviour policy's dataset estimate as a dashed line
-  (the paper's figures "learning-medium" / "learning-expert");
+  (the paper's figures "learning-medium" / "learning-expert"), each seed's selected checkpoint marked;
 * ``risk_histograms``: a grid, one panel per dataset, of where the risk variable lies under the data and under
   the selected O-RAAC and O-D4PG policies, the safe region shaded (the paper's figure "medium_hist"); values
   beyond the plotted range are taken out of the edge bins and reported as a percentage;
@@ -27,6 +27,7 @@ from .common import _save, plt
 COLORS = {"O-RAAC_0.1": "tab:blue", "O-RAAC_0.25": "tab:cyan", "O-RAAC_CPW": "tab:purple", "O-D4PG": "tab:red",
           "RAAC": "tab:orange", "VAE": "tab:green", "O-WCPG": "tab:olive", "BEAR": "tab:brown", "Behavior": "gray"}
 BEHAVIOUR = "Behavior"       # the row whose results are the dataset's own estimate (no curve: a reference line)
+UNITS = {"velocity": "m/s", "pitch": "rad", "angle": "rad", "height": "m"}   # of the risk variables, by name
 
 
 def _color(row: str, i: int):
@@ -45,10 +46,16 @@ def _seeds(ns) -> str:
 
 
 def learning_curves(runs: dict, path=None):
-    """A row of panels per dataset: CVaR_0.1 (left) and mean (right) of the evaluation returns against steps."""
+    """Two panels per dataset, two datasets to a row: CVaR_0.1 (left) and mean (right) of the evaluation returns
+    against steps; a triangle marks each seed's selected checkpoint on its row's curve."""
     names = [n for n in runs if any(s.get("evals") for seeds in runs[n].values() for s in seeds)]
-    height = 2.9 * max(len(names), 1)
-    fig, axes = plt.subplots(max(len(names), 1), 2, figsize=(10, height), squeeze=False)
+    per_row = 1 if len(names) <= 1 else 2                      # datasets side by side
+    nrows = max(-(-len(names) // per_row), 1)
+    height = 2.9 * nrows
+    fig, grid = plt.subplots(nrows, 2 * per_row, figsize=(10 * per_row, height), squeeze=False)
+    for ax in grid.ravel()[2 * len(names):]:
+        ax.set_visible(False)
+    axes = grid.reshape(nrows * per_row, 2)                    # (dataset, CVaR | mean) panels, row-major
     handles, counts, episodes = {}, {}, set()
     for name in names:
         for row, seeds in runs[name].items():
@@ -63,18 +70,23 @@ def learning_curves(runs: dict, path=None):
             n = min(len(c) for c in curves)
             steps = np.array([e["step"] for e in curves[0][:n]])
             episodes.update(e.get("n") for c in curves for e in c if e.get("n"))
+            chosen = [s["selected"]["step"] for s in seeds if s.get("evals") and "step" in s.get("selected", {})]
+            at = [int(np.argmin(np.abs(steps - c))) for c in chosen]   # the evaluations of the selected steps
             for c, metric in enumerate(("cvar_0.1", "mean")):
                 y = np.array([[e[metric] for e in run[:n]] for run in curves])  # (seeds, n)
                 m, sd = y.mean(0), y.std(0)
                 (line,) = axes[r, c].plot(steps, m, color=_color(row, i), lw=1.6)
                 axes[r, c].fill_between(steps, m - sd, m + sd, color=_color(row, i), alpha=0.15, lw=0)
+                if at:
+                    handles["selected"] = axes[r, c].plot(steps[at], m[at], "v", color=_color(row, i), ms=6,
+                                                          mec="k", mew=0.5, ls="none", zorder=5)[0]
             handles.setdefault(row, line)
             n_of[row] = len(curves)
         behaviour = runs[name].get(BEHAVIOUR) or []
         for c, metric in enumerate(("cvar_0.1", "mean")):
             if behaviour:
                 handles[BEHAVIOUR] = axes[r, c].axhline(np.mean([s["selected"][metric] for s in behaviour]),
-                                                        color="k", ls="--", lw=1.2)
+                                                        color="k", ls="--", lw=1.4, zorder=4)  # above the curves
             axes[r, c].set_xlabel("gradient steps")
         axes[r, 0].set_title(f"{name}: CVaR$_{{0.1}}$ of the return", fontsize=10)
         axes[r, 1].set_title(f"{name}: mean return", fontsize=10)
@@ -82,15 +94,19 @@ def learning_curves(runs: dict, path=None):
         if fewer:                        # an unfinished sweep: say which curves have fewer seeds here
             axes[r, 1].set_title(f"{name}: mean return (seeds: {', '.join(fewer)})", fontsize=10)
     ep = f"{episodes.pop()} episodes" if len(episodes) == 1 else "the evaluation episodes"
-    for r in range(len(names)):
+    for r in range(len(names)):      # the axes of the dataset panels only (a hidden last pair has none)
         axes[r, 0].set_ylabel(f"CVaR$_{{0.1}}$ of {ep}")
         axes[r, 1].set_ylabel(f"mean of {ep}")
     ns = [n for per_dataset in counts.values() for n in per_dataset] or [1]    # seeds per curve
     what = "line = mean over seeds, band = ±1 std over seeds" + (" (none for one seed)" if min(ns) == 1 else "")
     fig.suptitle("Evaluations during training: " + ("one seed per curve" if max(ns) == 1 else what), fontsize=11)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))         # room for the suptitle
+    selected = handles.pop("selected", None)
     labels = [f"{row} ({_seeds(counts[row])})" if row in counts else "behaviour policy (dataset estimate)"
               for row in handles]
+    if selected is not None:
+        handles["selected"] = selected
+        labels.append("the selected checkpoints (one per seed, on its row's curve)")
     if handles:
         _legend_below(fig, list(handles.values()), labels)
     return _save(fig, path)
@@ -164,7 +180,8 @@ def risk_histograms(runs: dict, rows=("O-RAAC_0.1", "O-D4PG"), path=None):
                                             alpha=0.1)
         ax.set_title(f"{name} (seeds: {', '.join(seeds_of)})\n{note}", fontsize=9)
         variable = h.get("variable") or "risk variable"
-        ax.set_xlabel(f"{variable} (safe region: {f'|{variable}| ' if two else ''}≤ {thr:g})")
+        unit = next((u for word, u in UNITS.items() if word in variable), "")
+        ax.set_xlabel(f"{variable}{f' ({unit})' if unit else ''}; safe: {f'|{variable}| ' if two else ''}≤ {thr:g}")
         ax.set_ylabel("density")
     fig.suptitle("Risk variable of the visited states: behaviour data and selected policies", fontsize=11)
     fig.tight_layout()
@@ -197,7 +214,9 @@ def lambda_ablation(points: dict, path=None, title: str = "CVaR$_{0.1}$ of the s
     ax.minorticks_off()
     ax.set_xlabel("λ (perturbation scale of the actor, π = b + λξ)")
     ax.set_ylabel("CVaR$_{0.1}$ of the selected policy")
-    ax.set_title(f"{title}\npoints and bars: mean ± 1 std over seeds; dots: each seed", fontsize=10)
+    one = all(len(v) == 1 for by_lam in points.values() for v in by_lam.values())
+    ax.set_title(f"{title}\n" + ("one seed per point" if one else
+                                  "points and bars: mean ± 1 std over seeds; dots: each seed"), fontsize=10)
     fig.tight_layout()
     handles, labels = ax.get_legend_handles_labels()
     handles.append(ax.scatter([], [], s=12, color="gray", alpha=0.5))
