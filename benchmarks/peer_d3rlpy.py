@@ -49,7 +49,7 @@ def make_algo(name: str):
     return cfg.create(device="cpu:0")
 
 
-def run(dataset: str, algo_name: str = "iql", steps: int = 6000, seed: int = 7, episodes: int = 100,
+def run(dataset: str, algo_name: str = "iql", steps: int = 12000, seed: int = 7, episodes: int = 100,
         size: int | None = None) -> dict:
     """Train ``algo_name`` on ``dataset`` for ``steps`` steps and evaluate it: the summary as a dict."""
     ds = data.load(dataset) if size is None else data.load(dataset, size=size)
@@ -74,7 +74,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("dataset", help="a tinyoraac dataset name (hopper-medium, halfcheetah-expert, ...)")
     ap.add_argument("--algo", default="bcq", choices=["bcq", "iql", "bc"], help="the d3rlpy algorithm")
-    ap.add_argument("--steps", type=int, default=6000, help="gradient steps (Table 1's budget: 6000)")
+    ap.add_argument("--steps", type=int, default=12000, help="gradient steps (Table 1's budget: 12000)")
     ap.add_argument("--seed", type=int, default=7, help="d3rlpy's seed")
     ap.add_argument("--episodes", type=int, default=100, help="evaluation episodes")
     ap.add_argument("--data-size", type=int, default=None,
