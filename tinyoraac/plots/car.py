@@ -209,6 +209,6 @@ def policy_trace(traces: dict, v, x: float = 1.0, speed_limit: float = 1.0, path
                 ax.set_xlabel("environment step")
         axes[i, 0].set_ylabel(f"speed v (at x = {x:g})")
     fig.colorbar(im, ax=axes, shrink=0.8, label="action a(x, v): −1 brake, +1 full throttle")
-    fig.suptitle(f"The policy a(x = {x:g}, v) during training, one panel per run (dashed: the speed limit)",
-                 fontsize=10)
+    fig.suptitle(f"The policy a(x = {x:g}, v) during training, one panel per run (dashed: the speed limit; "
+                 f"near-white: a ≈ 0, as while the actor is still frozen)", fontsize=10)
     return _save(fig, path)
