@@ -35,6 +35,14 @@ def cvar(returns, alpha: float = 0.1) -> float:
     return float(np.dot(w, x))
 
 
+def distribution_cvar(values, probs, alpha: float = 0.1) -> float:
+    """Acerbi's CVaR_α = (1/α) ∫_0^α F⁻¹(u) du of a finite distribution: atoms ``values`` (ascending) with
+    probabilities ``probs``; each atom weighs the part of its probability mass that lies inside [0, α]."""
+    cum = np.concatenate([[0.0], np.cumsum(probs)])                 # (n+1,) F at the atoms' left edges
+    w = np.clip(np.minimum(cum[1:], alpha) - cum[:-1], 0.0, None)   # (n,) mass of each atom inside [0, α]
+    return float(np.dot(w, values) / alpha)
+
+
 def summarize(returns, alpha: float = 0.1) -> dict:
     """``{"cvar_0.1": ..., "mean": ..., "n": ...}`` for one sample of episode returns (key uses ``alpha``)."""
     x = _returns_array(returns)

@@ -159,8 +159,7 @@ def made_with(folder: Path, cfg: OfflineConfig) -> dict | None:
         saved = json.loads((folder / "results.json").read_text())["config"]
         mine = json.loads(json.dumps(cfg.to_dict()))
         changes = {k: saved[k] for k in RUN if saved[k] != mine[k] and k != "preset"}   # a preset by its values
-        others = [p for p in PRESETS if p != changes.get("preset", cfg.preset)]
-        for tried in [changes] + [{**changes, "preset": p} for p in others]:
+        for tried in [changes] + [{**changes, "preset": p} for p in PRESETS if p != cfg.preset]:
             budget = _budget_of(folder, saved, dataclasses.replace(cfg, **tried))
             if budget is not None:
                 return {**tried, **budget}

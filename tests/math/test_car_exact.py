@@ -60,6 +60,14 @@ def test_cvar_of_a_two_point_distribution():
     assert ce.cvar(np.array([-10.0, 5.0]), np.array([0.05, 0.95]), 0.1) == pytest.approx((-10 * 0.05 + 5 * 0.05) / 0.1)
 
 
+@pytest.mark.parametrize("alpha", [0.1, 0.25, 0.37, 1.0])
+def test_the_cvar_of_atoms_of_equal_mass_is_the_samples_empirical_cvar(alpha):
+    """metrics.distribution_cvar (car_exact's, plots.car's) against metrics.cvar of the same sample."""
+    from tinyoraac import metrics
+    x = np.sort(np.random.default_rng(3).normal(size=37))
+    assert metrics.distribution_cvar(x, np.full(37, 1 / 37), alpha) == pytest.approx(metrics.cvar(x, alpha), abs=1e-12)
+
+
 def test_too_many_fines_is_a_clear_error():
     with pytest.raises(TinyOraacError, match="fined steps"):
         ce.distribution(0.0, np.ones(30))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from .. import distortions, oraac
-from ..agent import Agent, PerturbationConfig
+from ..agent import Agent
 from ..baselines import bear, wcpg
 from ..utils import TinyOraacError
 
@@ -38,16 +38,15 @@ def register(name: str, label: str, agent: Agent | None, variant: str | None = N
 
 
 def default_lam(dataset: str, preset: str = "cpu") -> float:
-    """The λ an O-RAAC run on ``dataset`` takes at ``preset`` unless it gives its own: the paper's 0.5 on
-    halfcheetah-medium-paper (Appendix "Hyperparameters"), else the preset's (``PerturbationConfig.ENVIRONMENTS``:
-    at Table 1's recipe 0.1, and 0.05 on Hopper; the paper's 0.25 at ``"paper"`` and ``"cpu-6k"``).
+    """The λ an O-RAAC run on ``dataset`` takes at ``preset`` unless it gives its own (``agent_config``'s): the
+    paper's 0.5 on halfcheetah-medium-paper (Appendix "Hyperparameters", ``_lam``), else the preset's
+    (``PerturbationConfig.ENVIRONMENTS``: at Table 1's recipe 0.1, and 0.05 on Hopper; 0.25 at ``"paper"`` and
+    ``"cpu-6k"``).
 
     docs/critic.md's "Which recipe" measures the recipe's λ, and docs/results.md's "λ ablation on the trade-off
     data" the previous recipe's: there λ = 0.5's final checkpoints fell below the behaviour on halfcheetah-medium
     and λ = 0.05 was the best on both datasets measured."""
-    if dataset == "halfcheetah-medium-paper":
-        return 0.5
-    return PerturbationConfig.preset(preset, dataset=dataset).lam
+    return agent_config("oraac", dataset, 0, preset).lam
 
 
 def agent_config(algo: str, dataset: str, seed: int, preset: str = "cpu", settings: dict | None = None):
@@ -86,7 +85,7 @@ def config_classes() -> tuple:
 
 def _lam(dataset: str, preset: str) -> dict:
     """halfcheetah-medium-paper's λ (the paper's 0.5); the other datasets take their preset's."""
-    return {"lam": default_lam(dataset, preset)} if dataset == "halfcheetah-medium-paper" else {}
+    return {"lam": 0.5} if dataset == "halfcheetah-medium-paper" else {}
 
 
 def _kernel(dataset: str, preset: str) -> dict:

@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from ..envs.car import DT, FINE, FINE_PROB, GOAL, GOAL_REWARD, MAX_STEPS, SPEED_LIMIT, STEP_REWARD, dynamics
+from ..metrics import distribution_cvar
 from ..utils import TinyOraacError
 
 Policy = Callable[[float, float], float]   # (x, v) -> a
@@ -91,9 +92,7 @@ def distribution(base: float, weights) -> tuple[np.ndarray, np.ndarray]:
 
 def cvar(values, probs, alpha: float = 0.1) -> float:
     """Acerbi's CVaR_α = (1/α) ∫_0^α F⁻¹(u) du of a finite distribution (values sorted ascending)."""
-    cum = np.concatenate([[0.0], np.cumsum(probs)])                 # (n+1,) F at the atoms' left edges
-    w = np.clip(np.minimum(cum[1:], alpha) - cum[:-1], 0.0, None)   # (n,) mass of each atom inside [0, α]
-    return float(np.dot(w, values) / alpha)
+    return distribution_cvar(values, probs, alpha)
 
 
 def stats(policy: Policy, x=0.0, v=0.0, first=None, gamma=0.99, alpha=0.1, t0=0) -> dict:

@@ -30,6 +30,7 @@ from typing import Callable
 import numpy as np
 
 from .. import data, nn
+from ..agent import AgentConfig
 from ..envs.mujoco import dataset_spec, make_env
 from ..lib import fields
 from ..lib.fields import setting
@@ -40,7 +41,7 @@ from . import algorithms
 from .algorithms import ALGORITHMS, agent_config, register  # noqa: F401  (register: for other files' algorithms)
 
 
-PRESETS = ("cpu", "cpu-6k", "paper")     # the agents' presets an offline run may take (``agent.AgentConfig.PRESETS``)
+PRESETS = tuple(AgentConfig.presets())   # the presets every agent has: "cpu", "cpu-6k", "paper"
 
 
 @dataclass

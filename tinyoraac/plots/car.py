@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..metrics import cvar
+from ..metrics import cvar, distribution_cvar
 from .common import _save, plt
 
 COLORS = {"RAAC": "tab:blue", "D4PG": "tab:red", "WCPG": "tab:green"}
@@ -106,9 +106,7 @@ def the_choice(distributions: dict, alpha: float = 0.1, path=None):
     colors = ["tab:red", "tab:blue", "tab:green", "tab:purple"]
     for j, name in enumerate(names):
         values, probs = (np.asarray(x, float) for x in distributions[name])
-        cum = np.concatenate([[0.0], np.cumsum(probs)])                 # F at the atoms' left edges
-        inside = np.clip(np.minimum(cum[1:], alpha) - cum[:-1], 0.0, None)   # each atom's mass within the worst α
-        m, c = float(probs @ values), float(inside @ values / alpha)
+        m, c = float(probs @ values), distribution_cvar(values, probs, alpha)
         ax = axes[0, j]
         ax.bar(values, probs, width=6.0, color=colors[j % len(colors)], alpha=0.75)
         ax.axvline(m, color="k", lw=1.5)
