@@ -12,6 +12,7 @@ COMMANDS = {
     "budget": "the CPU-budget study, replayed on a finished Table 1 sweep (nothing is trained)",
     "owcpg": "O-WCPG's learned Gaussian return against its rollouts",
     "fidelity": "a run's critic against rollouts from the same dataset states: has it learned the tail?",
+    "goals": "the critic, choice and peer goals, read from a finished Table 1 sweep (nothing is trained)",
     "data": "the datasets: list, make, info, table, calibrate, export (D4RL HDF5 or Minari)",
     "behavior": "train and ship the behaviour policies (ARS) of the datasets, or show a shipped one",
     "coursework": "the coursework: list the assignments, start one in a folder, grade a solution",

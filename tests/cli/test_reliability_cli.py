@@ -252,8 +252,8 @@ def test_python_m_tinyoraac_lists_the_commands_and_each_one_runs(tmp_path):
     lines = out.stdout.splitlines()
     assert lines[0].startswith("usage: python -m tinyoraac.COMMAND")
     listed = [line.split()[0] for line in lines[lines.index("commands:") + 1:]]
-    assert listed == ["car", "car_exact", "offline", "table", "budget", "owcpg", "fidelity", "data", "behavior",
-                      "coursework"]
+    assert listed == ["car", "car_exact", "offline", "table", "budget", "owcpg", "fidelity", "goals", "data",
+                      "behavior", "coursework"]
     for name in listed:                                  # a module python -m runs: a file, or a package's __main__
         spec = importlib.util.find_spec(f"tinyoraac.{name}")
         assert spec is not None and (spec.submodule_search_locations is None
@@ -285,8 +285,8 @@ def _all_parsers():
             if isinstance(action, argparse._SubParsersAction):
                 for sub in action.choices.values():
                     yield from walk(sub)
-    for name in ("car", "car_exact", "offline", "table", "budget", "owcpg", "data.cli", "data.ship",
-                 "coursework.__main__"):
+    for name in ("car", "car_exact", "offline", "table", "budget", "owcpg", "fidelity", "goals", "data.cli",
+                 "data.ship", "coursework.__main__"):
         yield from walk(importlib.import_module(f"tinyoraac.{name}").parser())
 
 
@@ -300,7 +300,7 @@ def test_every_help_says_default_one_way_and_shows_no_double_backticks(monkeypat
         assert "``" not in text, (p.prog, [line for line in text.splitlines() if "``" in line])
         odd = re.findall(r".{0,30}(?:\(default(?!: )|[;,(]\s*default\s).{0,20}", text)
         assert not odd, (p.prog, odd)                        # "(default: X)", never "(default X)" or "; default X"
-    assert len(progs) == 14 and "python -m tinyoraac.behavior train" in progs
+    assert len(progs) == 16 and "python -m tinyoraac.behavior train" in progs
 
 
 def test_behavior_train_writes_to_a_folder_of_the_users_by_default(monkeypatch):

@@ -36,9 +36,11 @@ LAYERS = {
         "tinyoraac.experiments.owcpg", "tinyoraac.experiments.table", "tinyoraac.experiments.budget",
         "tinyoraac.experiments.car", "tinyoraac.experiments.car_exact", "tinyoraac.experiments.cluster",
         "tinyoraac.experiments.results", "tinyoraac.experiments.fidelity", "tinyoraac.experiments.critic_first",
+        "tinyoraac.experiments.goals",
         "tinyoraac.coursework"],
     8: ["tinyoraac.car", "tinyoraac.car_exact", "tinyoraac.offline", "tinyoraac.table", "tinyoraac.budget",
-        "tinyoraac.owcpg", "tinyoraac.behavior", "tinyoraac.fidelity"],                                                    # commands
+        "tinyoraac.owcpg", "tinyoraac.behavior", "tinyoraac.fidelity",
+        "tinyoraac.goals"],                                                    # commands
     9: ["tinyoraac"],   # the package's face: the gymnasium ids (envs/ids.py)
 }
 # Layers below a layer that it may still not import. The loops (and datasets) sit above the agents but name none:
