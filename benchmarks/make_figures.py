@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tinyoraac.experiments import offline, table  # noqa: E402
+from tinyoraac.experiments.algorithms import default_lam  # noqa: E402
 from tinyoraac.lib.normal import normal_pdf  # noqa: E402
 
 RISK_ROWS = ("O-RAAC_0.1", "O-D4PG")

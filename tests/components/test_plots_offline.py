@@ -243,3 +243,18 @@ def test_make_figures_reads_a_sweep_and_writes_only_its_output(tmp_path):
     assert make_figures.main([str(sweep), "--out", str(out)]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["offline_learning_curves.png", "offline_risk_histograms.png"]
     assert sorted(p for p in sweep.rglob("*")) == before                      # the sweep is only read
+
+
+def test_make_figures_draws_the_lambda_ablation_of_a_sweeps_lam_runs(tmp_path):
+    spec = importlib.util.spec_from_file_location("make_figures", ROOT / "benchmarks" / "make_figures.py")
+    make_figures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(make_figures)
+    sweep, out = tmp_path / "sweep", tmp_path / "out"
+    seeds = fake_runs()["hopper-medium"]["O-RAAC_0.1"]
+    for sub in ("", "lam1/"):                            # the default λ's runs, and λ = 1's beside them
+        for s, res in enumerate(seeds):
+            folder = sweep / "hopper-medium" / "O-RAAC_0.1" / f"{sub}seed{s}"
+            folder.mkdir(parents=True)
+            (folder / "results.json").write_text(json.dumps(res, default=lambda a: np.asarray(a).tolist()))
+    assert make_figures.main([str(sweep), "--out", str(out)]) == 0
+    assert "offline_lambda_ablation.png" in {p.name for p in out.iterdir()}
