@@ -196,6 +196,18 @@ def test_gaussian_and_dataset_figures_are_labelled():
         assert len(labelled(fig)) == 2
         legend_clear(fig)
         close(fig)
+    fig = plots_offline.dataset_risk(tiny_dataset())
+    assert fig.axes[0].get_xlabel() == "forward velocity (m/s)"               # the risk variable with its unit
+    close(fig)
+
+
+def test_learning_curves_leave_no_empty_band_under_the_title():
+    fig = plots_offline.learning_curves({"hopper-medium": fake_runs()["hopper-medium"]})
+    fig.canvas.draw()
+    top = max(ax.get_tightbbox().y1 for ax in fig.axes if ax.get_visible())  # the panels' titles, in pixels
+    title = fig._suptitle.get_window_extent().y0
+    assert 0 <= title - top < 0.4 * fig.dpi, (title, top)      # under 0.4 inch between them (it was 0.6)
+    close(fig)
 
 
 def test_write_figures_names_and_separates_the_lambda_rows(tmp_path, monkeypatch):

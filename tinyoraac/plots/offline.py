@@ -30,6 +30,12 @@ BEHAVIOUR = "Behavior"       # the row whose results are the dataset's own estim
 UNITS = {"velocity": "m/s", "pitch": "rad", "angle": "rad", "height": "m"}   # of the risk variables, by name
 
 
+def _with_unit(variable: str) -> str:
+    """"forward velocity (m/s)": the risk variable's name with its unit, when UNITS knows it."""
+    unit = next((u for word, u in UNITS.items() if word in variable), "")
+    return f"{variable} ({unit})" if unit else variable
+
+
 def _color(row: str, i: int):
     return f"C{i % 10}" if "λ=" in row else COLORS.get(row, f"C{i % 10}")
 
@@ -100,7 +106,7 @@ def learning_curves(runs: dict, path=None):
     ns = [n for per_dataset in counts.values() for n in per_dataset] or [1]    # seeds per curve
     what = "line = mean over seeds, band = ±1 std over seeds" + (" (none for one seed)" if min(ns) == 1 else "")
     fig.suptitle("Evaluations during training: " + ("one seed per curve" if max(ns) == 1 else what), fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))         # room for the suptitle
+    fig.tight_layout()                                    # makes room for the suptitle too
     selected = handles.pop("selected", None)
     labels = [f"{row} ({_seeds(counts[row])})" if row in counts else "behaviour policy (dataset estimate)"
               for row in handles]
@@ -180,8 +186,7 @@ def risk_histograms(runs: dict, rows=("O-RAAC_0.1", "O-D4PG"), path=None):
                                             alpha=0.1)
         ax.set_title(f"{name} (seeds: {', '.join(seeds_of)})\n{note}", fontsize=9)
         variable = h.get("variable") or "risk variable"
-        unit = next((u for word, u in UNITS.items() if word in variable), "")
-        ax.set_xlabel(f"{variable}{f' ({unit})' if unit else ''}; safe: {f'|{variable}| ' if two else ''}≤ {thr:g}")
+        ax.set_xlabel(f"{_with_unit(variable)}; safe: {f'|{variable}| ' if two else ''}≤ {thr:g}")
         ax.set_ylabel("density")
     fig.suptitle("Risk variable of the visited states: behaviour data and selected policies", fontsize=11)
     fig.tight_layout()
@@ -240,7 +245,7 @@ def dataset_risk(ds: dict, path=None):
     ax.axvspan(thr, edges[-1], color="tab:red", alpha=0.12, label="risky region")
     if h["two_sided"]:
         ax.axvspan(edges[0], -thr, color="tab:red", alpha=0.12)
-    ax.set_xlabel(h["variable"] or "risk variable")
+    ax.set_xlabel(_with_unit(h["variable"] or "risk variable"))
     ax.set_ylabel("transitions (next states)")
     ax.set_title(f"{ds['metadata']['name']}: {np.mean(ds['risky']):.0%} of transitions risky\n"
                  f"{_percent(beyond, np.sum(data) + beyond)} beyond the plotted range", fontsize=10)
