@@ -145,8 +145,8 @@ def critic_fidelity(agent, state, ds: dict, dataset: str, states: int = 24, epis
 
     Returns ``{"risky": group_summary, "safe": group_summary, "per_state": [{index, group, v, learned_mean,
     learned_cvar, true_mean, true_cvar}], "gamma", "episodes", "max_steps", "states"}``; ``progress(k, n)`` is
-    called after each state. Costs 2 · states · episodes · max_steps env steps (48 · 100 · 59 ≈ 280k, about a
-    minute on one core for HalfCheetah)."""
+    called after each state. Costs 2 · states · episodes · max_steps env steps (48 · 100 · 59 ≈ 280k, about 20 s
+    of an idle core for HalfCheetah, docs/critic.md)."""
     if states < 1 or episodes < 1:
         raise TinyOraacError(f"the check needs at least one state and one episode, got {states} and {episodes}")
     gamma = float(state.config.gamma)
