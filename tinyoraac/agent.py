@@ -60,7 +60,7 @@ class AgentConfig:
     # The presets every agent's own PRESETS extend (``preset`` merges them, this class's first):
     PRESETS = {
         # Table 1's CPU recipe (docs/critic.md, "Which recipe"): 12,000 updates of a γ = 0.9 critic whose targets
-        # follow fast (μ = 0.05), at the agent's default sizes, evaluated every steps / 20 from the half on; the
+        # follow fast (μ = 0.05), at the agent's default sizes, evaluated every steps / 20 after the half (6,600 … 12,000); the
         # agents with O-RAAC's actor add a critic-first half (PerturbationConfig.PRESETS)
         "cpu": dict(gamma=0.9, mu=0.05, steps=12_000, eval_every=600, eval_start=6_000),
         # the previous Table 1 recipe: 6,000 updates, every one of them stepping the actor, evaluated every 300 from
