@@ -41,11 +41,12 @@ def check(a: argparse.Namespace) -> tuple[dict, dict, Path]:
                              f"`python -m tinyoraac.table --report-only --out {a.sweep}`")
     try:
         table = json.loads(table_json.read_text())
-        datasets = table["datasets"]
-    except (OSError, ValueError, KeyError) as e:
-        raise cli.UsageError(f"{table_json} cannot be read as a sweep's table ({e}); make it again with "
+        both = [goals.RISK_AVERSE in b["algorithms"] and goals.NEUTRAL in b["algorithms"]
+                for b in table["datasets"].values()]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise cli.UsageError(f"{table_json} cannot be read as a sweep's table ({e!r}); make it again with "
                              f"`python -m tinyoraac.table --report-only --out {a.sweep}`") from None
-    if not any(goals.RISK_AVERSE in b["algorithms"] and goals.NEUTRAL in b["algorithms"] for b in datasets.values()):
+    if not any(both):
         raise cli.UsageError(f"{table_json} has no dataset with both {goals.RISK_AVERSE} and {goals.NEUTRAL} rows; "
                              f"run the sweep with `--rows {goals.RISK_AVERSE} {goals.NEUTRAL}`")
     for f in a.peers:

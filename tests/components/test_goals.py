@@ -100,11 +100,14 @@ def test_goals_command_writes_the_three_goals_with_their_counts(tmp_path, capsys
     ("no table", "python -m tinyoraac.table --report-only --out"),
     ("bad peer", "is not peer_d3rlpy.py's JSON line"),
     ("missing peer", "no such file"),
+    ("bad table", "cannot be read as a sweep's table"),
 ])
 def test_goals_command_refuses_bad_input_before_writing(tmp_path, capsys, problem, message):
     peer = sweep(tmp_path)
     if problem == "no table":
         (tmp_path / "table.json").unlink()
+    elif problem == "bad table":
+        (tmp_path / "table.json").write_text('{"datasets": {"hopper-medium": {"rows": []}}}')
     elif problem == "bad peer":
         peer.write_text('{"algo": "iql"}\n')
     else:
