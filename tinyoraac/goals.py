@@ -33,8 +33,9 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def check(a: argparse.Namespace) -> tuple[dict, dict, Path]:
-    """The sweep's table and the peers, read before anything is written; a cli.UsageError naming the fix otherwise."""
+def check(a: argparse.Namespace) -> tuple[dict, dict, dict, Path]:
+    """The sweep's table, its critics' fidelity files and the peers, read before anything is written; a
+    cli.UsageError naming the fix otherwise."""
     table_json = Path(a.sweep) / "table.json"
     if not table_json.is_file():
         raise cli.UsageError(f"--sweep {a.sweep}: no table.json there; make it with "
@@ -49,6 +50,11 @@ def check(a: argparse.Namespace) -> tuple[dict, dict, Path]:
     if not any(both):
         raise cli.UsageError(f"{table_json} has no dataset with both {goals.RISK_AVERSE} and {goals.NEUTRAL} rows; "
                              f"run the sweep with `--rows {goals.RISK_AVERSE} {goals.NEUTRAL}`")
+    try:
+        critics = goals.critics(a.sweep, list(table["datasets"]))
+    except goals.FidelityFileError as e:
+        raise cli.UsageError(f"{e.path} cannot be read as a fidelity check's file ({e.cause!r}); make it again with "
+                             f"`python -m tinyoraac.fidelity {e.path.parent}`") from None
     for f in a.peers:
         if not Path(f).is_file():
             raise cli.UsageError(f"--peers {f}: no such file (benchmarks/peer_d3rlpy.py prints a JSON line to save)")
@@ -56,13 +62,13 @@ def check(a: argparse.Namespace) -> tuple[dict, dict, Path]:
         peers = goals.load_peers(a.peers)
     except (ValueError, KeyError) as e:
         raise cli.UsageError(f"--peers: a file is not peer_d3rlpy.py's JSON line ({e})") from None
-    return table, peers, cli.check_out(a.out if a.out is not None else a.sweep)
+    return table, critics, peers, cli.check_out(a.out if a.out is not None else a.sweep)
 
 
 def _main(argv) -> int:
     a = parser().parse_args(argv)
-    table, peers, out = check(a)
-    result = goals.assess(table, goals.critics(a.sweep, list(table["datasets"])), peers)
+    table, critics, peers, out = check(a)
+    result = goals.assess(table, critics, peers)
     text = goals.markdown(result)
     print(text)
     atomic_write(out / "goals.md", lambda tmp: Path(tmp).write_text(text))

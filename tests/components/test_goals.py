@@ -101,6 +101,7 @@ def test_goals_command_writes_the_three_goals_with_their_counts(tmp_path, capsys
     ("bad peer", "is not peer_d3rlpy.py's JSON line"),
     ("missing peer", "no such file"),
     ("bad table", "cannot be read as a sweep's table"),
+    ("bad fidelity", "python -m tinyoraac.fidelity"),
 ])
 def test_goals_command_refuses_bad_input_before_writing(tmp_path, capsys, problem, message):
     peer = sweep(tmp_path)
@@ -108,6 +109,8 @@ def test_goals_command_refuses_bad_input_before_writing(tmp_path, capsys, proble
         (tmp_path / "table.json").unlink()
     elif problem == "bad table":
         (tmp_path / "table.json").write_text('{"datasets": {"hopper-medium": {"rows": []}}}')
+    elif problem == "bad fidelity":   # a check stopped while writing, or a file of something else
+        (tmp_path / "hopper-medium" / "O-RAAC_0.1" / "seed0" / "fidelity_selected.json").write_text('{"seed": 0')
     elif problem == "bad peer":
         peer.write_text('{"algo": "iql"}\n')
     else:

@@ -27,16 +27,28 @@ NEEDED = 4              # datasets of six on which the choice and peer goals mus
 RISK_AVERSE, NEUTRAL = "O-RAAC_0.1", "O-D4PG"
 
 
+class FidelityFileError(ValueError):
+    """A ``fidelity_<which>.json`` that is not what ``python -m tinyoraac.fidelity`` writes: ``path`` and ``cause``."""
+
+    def __init__(self, path: Path, cause: Exception):
+        super().__init__(f"{path}: {cause!r}")
+        self.path, self.cause = path, cause
+
+
 def critics(sweep, datasets, row: str = RISK_AVERSE, which: str = "selected") -> dict:
     """``{dataset: [risky-state fidelity of each seed]}`` from ``sweep/dataset/row/seed*/fidelity_<which>.json``;
-    a dataset whose runs have no fidelity file yet is left out."""
+    a dataset whose runs have no fidelity file yet is left out. A file that cannot be read raises
+    FidelityFileError naming it."""
     out = {}
     for name in datasets:
         files = sorted(Path(sweep, name, row).glob(f"seed*/fidelity_{which}.json"))
         rows = []
         for f in files:
-            fid = json.loads(f.read_text())
-            rows.append({"seed": fid["seed"], "step": fid.get("step"), **fid["risky"]})
+            try:
+                fid = json.loads(f.read_text())
+                rows.append({"seed": fid["seed"], "step": fid.get("step"), **fid["risky"]})
+            except (OSError, ValueError, KeyError, TypeError) as e:
+                raise FidelityFileError(f, e) from None
         if rows:
             out[name] = rows
     return out
