@@ -4,8 +4,11 @@ numbers without six hours of sweeping; a sweep of one's own, when there is one, 
 ``sweep_summary.json`` (beside this file) is the ``table.json`` that the sweep command writes: per dataset and row,
 every seed's selected and final metrics and their mean (std). It was made by
 
-    python -m tinyoraac.table --rows O-RAAC_0.1 O-D4PG VAE Behavior --report-only --no-figures --out runs/table
+    python -m tinyoraac.table --rows O-RAAC_0.1 O-D4PG VAE Behavior O-WCPG BEAR                  # the sweep
+    python -m tinyoraac.table --rows O-RAAC_0.1 O-D4PG VAE Behavior O-WCPG BEAR --report-only --no-figures --out runs/table
     cp runs/table/table.json tinyoraac/experiments/sweep_summary.json
+
+at the default recipe (``--preset cpu``), 5 seeds, on 2026-12-24.
 """
 from __future__ import annotations
 
