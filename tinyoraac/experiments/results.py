@@ -1,5 +1,5 @@
-"""Table 1 as the full sweep measured it, shipped with the package, so that a notebook shows it beside the paper's
-numbers without six hours of sweeping; a sweep of one's own, when there is one, takes its place.
+"""Table 1 as the full sweep measured it, shipped with the package, so that a script or a student's own cell shows
+it beside the paper's numbers without hours of sweeping; a sweep of one's own, when there is one, takes its place.
 
 ``sweep_summary.json`` (beside this file) is the ``table.json`` that the sweep command writes: per dataset and row,
 every seed's selected and final metrics and their mean (std). It was made by
@@ -42,7 +42,7 @@ def table1(datasets, sweep="runs/table", rows=None) -> tuple[dict, str]:
 
 
 def shown(path) -> str:
-    """``path`` relative to the working directory, as a notebook prints it: no machine's absolute path in an output."""
+    """``path`` relative to the working directory, as an output should show it: no machine's absolute path."""
     try:
         return os.path.relpath(path)
     except ValueError:   # on another drive (Windows): its last part
