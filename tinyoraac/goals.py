@@ -50,11 +50,8 @@ def check(a: argparse.Namespace) -> tuple[dict, dict, dict, Path]:
     if not any(both):
         raise cli.UsageError(f"{table_json} has no dataset with both {goals.RISK_AVERSE} and {goals.NEUTRAL} rows; "
                              f"run the sweep with `--rows {goals.RISK_AVERSE} {goals.NEUTRAL}`")
-    try:
+    with cli.usage():
         critics = goals.critics(a.sweep, list(table["datasets"]))
-    except goals.FidelityFileError as e:
-        raise cli.UsageError(f"{e.path} cannot be read as a fidelity check's file ({e.cause!r}); make it again with "
-                             f"`python -m tinyoraac.fidelity {e.path.parent}`") from None
     for f in a.peers:
         if not Path(f).is_file():
             raise cli.UsageError(f"--peers {f}: no such file (benchmarks/peer_d3rlpy.py prints a JSON line to save)")

@@ -21,24 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ..utils import TinyOraacError
+
 CAPTURED = 0.6          # share of the true mean − CVaR_0.1 gap the critic must have learned
 CVAR_ERROR = 1 / 3      # largest |learned − true CVaR_0.1| as a share of that gap
 NEEDED = 4              # datasets of six on which the choice and peer goals must hold
 RISK_AVERSE, NEUTRAL = "O-RAAC_0.1", "O-D4PG"
 
 
-class FidelityFileError(ValueError):
-    """A ``fidelity_<which>.json`` that is not what ``python -m tinyoraac.fidelity`` writes: ``path`` and ``cause``."""
-
-    def __init__(self, path: Path, cause: Exception):
-        super().__init__(f"{path}: {cause!r}")
-        self.path, self.cause = path, cause
-
-
 def critics(sweep, datasets, row: str = RISK_AVERSE, which: str = "selected") -> dict:
     """``{dataset: [risky-state fidelity of each seed]}`` from ``sweep/dataset/row/seed*/fidelity_<which>.json``;
-    a dataset whose runs have no fidelity file yet is left out. A file that cannot be read raises
-    FidelityFileError naming it."""
+    a dataset whose runs have no fidelity file yet is left out. A file that cannot be read raises a
+    TinyOraacError naming it and the command that remakes it."""
     out = {}
     for name in datasets:
         files = sorted(Path(sweep, name, row).glob(f"seed*/fidelity_{which}.json"))
@@ -48,7 +42,8 @@ def critics(sweep, datasets, row: str = RISK_AVERSE, which: str = "selected") ->
                 fid = json.loads(f.read_text())
                 rows.append({"seed": fid["seed"], "step": fid.get("step"), **fid["risky"]})
             except (OSError, ValueError, KeyError, TypeError) as e:
-                raise FidelityFileError(f, e) from None
+                raise TinyOraacError(f"{f} cannot be read as a fidelity check's file ({e!r}); make it again with "
+                                     f"`python -m tinyoraac.fidelity {f.parent}`") from None
         if rows:
             out[name] = rows
     return out
